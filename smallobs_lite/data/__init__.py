@@ -1,0 +1,43 @@
+"""The data model and readers: calibration, frames, sequences, PCD and KITTI files.
+
+Explained in ``notebooks/00_setup_check.ipynb`` (data model) and
+``notebooks/08_your_own_data.ipynb`` (real recordings).
+"""
+
+from .calibration import (
+    CALIB_FORMAT,
+    SOD_PUBLISHED_K,
+    T_CAM_LIDAR_AXES,
+    Calibration,
+    published_calibration,
+)
+from .kitti import KITTI_IMAGE_SIZE, read_kitti_calib, read_kitti_velodyne
+from .pcd import PCD_ENCODINGS, lzf_compress, lzf_decompress, read_pcd, write_pcd
+from .rings import (
+    HDL64E_ELEVATIONS_DEG,
+    VLP16_ELEVATIONS_DEG,
+    VLP16_FIRING_ORDER_DEG,
+    VLP16_LASER_TO_RING,
+    assign_rings,
+    elevation_deg,
+    keep_rings,
+    rings_closest_to,
+)
+from .sequence import (
+    SPLITS,
+    Frame,
+    Sequence,
+    check_points,
+    load_sequence,
+    load_split,
+    write_frame,
+)
+
+__all__ = [
+    "CALIB_FORMAT", "SOD_PUBLISHED_K", "T_CAM_LIDAR_AXES", "Calibration",
+    "published_calibration", "KITTI_IMAGE_SIZE", "read_kitti_calib", "read_kitti_velodyne",
+    "PCD_ENCODINGS", "lzf_compress", "lzf_decompress", "read_pcd", "write_pcd",
+    "HDL64E_ELEVATIONS_DEG", "VLP16_ELEVATIONS_DEG", "VLP16_FIRING_ORDER_DEG",
+    "VLP16_LASER_TO_RING", "assign_rings", "elevation_deg", "keep_rings", "rings_closest_to",
+    "SPLITS", "Frame", "Sequence", "check_points", "load_sequence", "load_split", "write_frame",
+]

@@ -1,0 +1,180 @@
+"""Environment checks used by the first cell of every notebook and by
+``python -m smallobs_lite check``.
+
+Explained in ``notebooks/00_setup_check.ipynb``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import importlib
+import importlib.metadata as md
+import os
+import random
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["REQUIRED", "import_open3d", "versions", "torch_device", "setup", "SetupReport"]
+
+#: Minimum versions the course is tested against (see environment.txt).
+REQUIRED = {
+    "numpy": "1.26",
+    "scipy": "1.11",
+    "matplotlib": "3.8",
+    "opencv-python-headless": "4.8",
+    "torch": "2.2",
+    "open3d": "0.18",
+    "ipywidgets": "8.1",
+    "plotly": "5.18",
+    "tqdm": "4.66",
+}
+_IMPORT_NAME = {"opencv-python-headless": "cv2"}
+_DIST_ALTERNATIVES = {"open3d": ("open3d-cpu", "open3d"), "opencv-python-headless": (
+    "opencv-python-headless", "opencv-python", "opencv-contrib-python-headless")}
+
+
+def _preload_libusb() -> str | None:
+    """Make libusb-1.0 loadable for Open3D without a system package.
+
+    Open3D's wheel links libusb-1.0.so.0. When the system lacks it, the copy shipped by
+    the ``libusb-package`` wheel is loaded into the process with RTLD_GLOBAL, which
+    satisfies Open3D's dependency. Returns the library used, or None if none was found.
+    """
+    if ctypes.util.find_library("usb-1.0"):
+        return "system"
+    try:
+        import libusb_package
+    except ImportError:
+        return None
+    path = libusb_package.get_library_path()
+    if path is None:
+        return None
+    ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+    return str(path)
+
+
+def import_open3d():
+    """Import Open3D, first making sure libusb-1.0 can be found.
+
+    Raises ``ImportError`` with the one command that fixes a missing library.
+    """
+    _preload_libusb()
+    try:
+        import open3d
+    except ImportError as exc:
+        if "libusb" in str(exc):
+            raise ImportError(
+                "Open3D needs the system library libusb-1.0. Fix: "
+                "sudo apt-get install -y libusb-1.0-0   (or: pip install libusb-package)"
+            ) from exc
+        raise ImportError(f"Open3D is not installed ({exc}); run: bash setup.sh test") from exc
+    return open3d
+
+
+def _dist_version(name: str) -> str | None:
+    for dist in _DIST_ALTERNATIVES.get(name, (name,)):
+        try:
+            return md.version(dist)
+        except md.PackageNotFoundError:
+            continue
+    return None
+
+
+def _vtuple(v: str) -> tuple[int, ...]:
+    out = []
+    for part in v.split("+")[0].split("."):
+        digits = "".join(ch for ch in part if ch.isdigit())
+        if not digits:
+            break
+        out.append(int(digits))
+    return tuple(out)
+
+
+def versions() -> dict[str, str | None]:
+    """Installed version of each required package (None when missing)."""
+    return {name: _dist_version(name) for name in REQUIRED}
+
+
+def torch_device(prefer: str | None = None) -> str:
+    """``"cuda"`` when a CUDA device is usable (and not overridden), else ``"cpu"``.
+
+    ``prefer`` or the environment variable ``SMALLOBS_DEVICE`` can force a device.
+    """
+    import torch
+
+    want = prefer or os.environ.get("SMALLOBS_DEVICE")
+    if want:
+        if want.startswith("cuda") and not torch.cuda.is_available():
+            raise RuntimeError(f"device {want!r} requested but torch sees no CUDA device")
+        return want
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+@dataclass
+class SetupReport:
+    """What :func:`setup` found."""
+
+    versions: dict[str, str | None]
+    problems: list[str] = field(default_factory=list)
+    device: str = "cpu"
+    seed: int = 0
+    libusb: str | None = None
+
+    def __str__(self) -> str:
+        lines = [f"smallobs_lite environment (seed {self.seed}, torch device {self.device})"]
+        for name, ver in self.versions.items():
+            lines.append(f"  {name:<24} {ver or 'MISSING'}")
+        if self.problems:
+            lines.append("Problems:")
+            lines += [f"  - {p}" for p in self.problems]
+        else:
+            lines.append("All checks passed.")
+        return "\n".join(lines)
+
+
+def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupReport:
+    """The one setup cell of every notebook: check versions, Open3D, torch; seed RNGs.
+
+    Parameters
+    ----------
+    seed : int
+        Seeds Python's ``random``, numpy's legacy global generator and torch.
+    verbose : bool
+        Print the report.
+    strict : bool
+        Raise ``RuntimeError`` listing every problem (with the fix) instead of
+        continuing with a broken environment.
+    """
+    vers = versions()
+    problems = []
+    for name, minimum in REQUIRED.items():
+        have = vers[name]
+        if have is None:
+            problems.append(f"{name} is missing: run `bash setup.sh lab` from the repository")
+        elif _vtuple(have) < _vtuple(minimum):
+            problems.append(f"{name} {have} is older than {minimum}: run `bash setup.sh lab`")
+    libusb = _preload_libusb()
+    try:
+        import_open3d()
+    except ImportError as exc:
+        problems.append(str(exc))
+    for name in REQUIRED:
+        if vers[name] is not None and name != "open3d":
+            importlib.import_module(_IMPORT_NAME.get(name, name))
+    random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 - seeds the legacy global RNG some libraries use
+    device = "cpu"
+    if vers["torch"] is not None:
+        import torch
+
+        torch.manual_seed(seed)
+        device = torch_device()
+    report = SetupReport(versions=vers, problems=problems, device=device, seed=seed,
+                         libusb=libusb)
+    if verbose:
+        print(report)
+    if problems and strict:
+        raise RuntimeError("environment check failed:\n" + "\n".join(problems))
+    return report
