@@ -44,6 +44,22 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from .synth import generate
+
+    paths = generate(args.out, preset=args.preset, seed=args.seed, frames=args.frames,
+                     overwrite=args.overwrite, progress=not args.quiet)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    return run_bench(args.what, frames=args.frames, repeats=args.repeats)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m smallobs_lite",
@@ -57,6 +73,26 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("sequence", help="a sequence folder in the Small Obstacle Dataset layout")
     sp.add_argument("--frame", type=int, default=None, help="frame number to summarise")
     sp.set_defaults(func=_cmd_info)
+
+    from .synth.generate import PRESETS
+
+    sp = sub.add_parser("synth", help="generate synthetic VLP-16 + camera sequences")
+    sp.add_argument("--out", required=True, help="output folder (gets train/ val/ test/)")
+    sp.add_argument("--preset", default="samples", help=f"one of: {', '.join(PRESETS)} "
+                    "(default: samples)")
+    sp.add_argument("--seed", type=int, default=0, help="random seed (default 0); the same "
+                    "seed gives byte-identical files")
+    sp.add_argument("--frames", type=int, default=None, help="frames per sequence "
+                    "(default: the preset's)")
+    sp.add_argument("--overwrite", action="store_true", help="replace existing sequences")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=_cmd_synth)
+
+    sp = sub.add_parser("bench", help="benchmarks: medians and splits on this machine")
+    sp.add_argument("what", choices=["synth"], help="what to benchmark")
+    sp.add_argument("--frames", type=int, default=20, help="frames per repeat (default 20)")
+    sp.add_argument("--repeats", type=int, default=3, help="repeats (default 3)")
+    sp.set_defaults(func=_cmd_bench)
     return p
 
 
@@ -68,7 +104,7 @@ def main(argv: Seq[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, FileExistsError, PermissionError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

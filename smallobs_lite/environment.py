@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import importlib
 import importlib.metadata as md
 import os
@@ -35,6 +36,7 @@ _DIST_ALTERNATIVES = {"open3d": ("open3d-cpu", "open3d"), "opencv-python-headles
     "opencv-python-headless", "opencv-python", "opencv-contrib-python-headless")}
 
 
+@functools.lru_cache(maxsize=1)
 def _preload_libusb() -> str | None:
     """Make libusb-1.0 loadable for Open3D without a system package.
 
@@ -55,6 +57,7 @@ def _preload_libusb() -> str | None:
     return str(path)
 
 
+@functools.lru_cache(maxsize=1)
 def import_open3d():
     """Import Open3D, first making sure libusb-1.0 can be found.
 
@@ -121,6 +124,10 @@ class SetupReport:
     device: str = "cpu"
     seed: int = 0
     libusb: str | None = None
+
+    def __repr__(self) -> str:
+        state = "ok" if not self.problems else f"{len(self.problems)} problem(s)"
+        return f"SetupReport({state}, device={self.device!r}, seed={self.seed})"
 
     def __str__(self) -> str:
         lines = [f"smallobs_lite environment (seed {self.seed}, torch device {self.device})"]

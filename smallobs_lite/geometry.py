@@ -44,6 +44,7 @@ __all__ = [
     "xi_to_matrix",
     "Projection",
     "project",
+    "pixel_index",
     "distort_normalized",
     "so3_exp_torch",
     "skew_torch",
@@ -290,7 +291,8 @@ class Projection:
     Attributes
     ----------
     uv : (N, 2) float64
-        Pixel coordinates (u right, v down) [px]; meaningful only where ``valid``.
+        Pixel coordinates (u right, v down) [px], OpenCV convention: the centre of pixel
+        column i is u = i. Meaningful only where ``valid``; :func:`pixel_index` rounds.
     depth : (N,) float64
         Depth along the camera's optical axis z [m].
     valid : (N,) bool
@@ -374,8 +376,24 @@ def project(points_xyz, calib: Calibration, T_cam_lidar=None, min_depth: float =
     u = K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2]
     v = K[1, 1] * xy[:, 1] + K[1, 2]
     uv = np.stack([u, v], axis=1)
-    inside = (u >= 0) & (u < calib.width) & (v >= 0) & (v < calib.height)
+    # OpenCV convention: pixel (i, j) is centred on integer coordinates (u=i, v=j) and
+    # covers [i - 0.5, i + 0.5); see pixel_index.
+    inside = (u >= -0.5) & (u < calib.width - 0.5) & (v >= -0.5) & (v < calib.height - 0.5)
     return Projection(uv=uv, depth=depth, valid=ok & inside)
+
+
+def pixel_index(uv) -> np.ndarray:
+    """Integer (column, row) of the pixel containing each projected point.
+
+    Parameters
+    ----------
+    uv : (N, 2) float pixel coordinates from :func:`project` (pixel centres on integers).
+
+    Returns
+    -------
+    (N, 2) int64 ``[col, row]``: index an image as ``img[row, col]``.
+    """
+    return np.floor(np.asarray(uv, dtype=np.float64) + 0.5).astype(np.int64)
 
 
 # --------------------------------------------------------------------------- torch

@@ -233,6 +233,20 @@ def test_project_distortion_fold_back_is_invalid():
     assert not project(far_off_axis, cal).valid[0]
 
 
+def test_pixel_convention_centres_on_integers():
+    from smallobs_lite.geometry import pixel_index
+
+    cal = _cam(width=4, height=3)
+    cal.K[:2, 2] = [0.0, 0.0]  # principal point on pixel (0, 0)'s centre
+    # x_cam = -y_lidar, so LiDAR y = -u z / fx puts the point at pixel coordinate u.
+    u = np.array([-0.6, -0.4, 0.49, 3.4, 3.6])
+    pts = np.stack([np.full(5, 10.0), -u * 10 / 500.0, np.zeros(5)], 1)
+    pr = project(pts, cal)
+    np.testing.assert_allclose(pr.uv[:, 0], u, atol=1e-12)
+    assert pr.valid.tolist() == [False, True, True, True, False]
+    assert pixel_index(pr.uv)[1:4, 0].tolist() == [0, 0, 3]
+
+
 def test_project_uses_override_extrinsics():
     cal = _cam()
     T2 = cal.T_cam_lidar.copy()

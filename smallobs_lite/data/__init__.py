@@ -19,8 +19,10 @@ from .rings import (
     VLP16_FIRING_ORDER_DEG,
     VLP16_LASER_TO_RING,
     assign_rings,
+    azimuth_deg,
     elevation_deg,
     keep_rings,
+    ring_profile,
     rings_closest_to,
 )
 from .sequence import (
@@ -38,6 +40,7 @@ __all__ = [
     "published_calibration", "KITTI_IMAGE_SIZE", "read_kitti_calib", "read_kitti_velodyne",
     "PCD_ENCODINGS", "lzf_compress", "lzf_decompress", "read_pcd", "write_pcd",
     "HDL64E_ELEVATIONS_DEG", "VLP16_ELEVATIONS_DEG", "VLP16_FIRING_ORDER_DEG",
-    "VLP16_LASER_TO_RING", "assign_rings", "elevation_deg", "keep_rings", "rings_closest_to",
+    "VLP16_LASER_TO_RING", "assign_rings", "azimuth_deg", "elevation_deg", "keep_rings",
+    "ring_profile", "rings_closest_to",
     "SPLITS", "Frame", "Sequence", "check_points", "load_sequence", "load_split", "write_frame",
 ]

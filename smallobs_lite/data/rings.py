@@ -22,6 +22,8 @@ __all__ = [
     "assign_rings",
     "keep_rings",
     "rings_closest_to",
+    "azimuth_deg",
+    "ring_profile",
 ]
 
 #: Vertical angle [deg] of VLP-16 lasers 0..15 in firing order (VLP-16 manual).
@@ -152,3 +154,44 @@ def keep_rings(points, rings, renumber: bool = True) -> np.ndarray:
     if renumber:
         out[:, 4] = np.searchsorted(keep, ring[mask]).astype(np.float32)
     return out
+
+
+def azimuth_deg(points) -> np.ndarray:
+    """Azimuth of each point, ``atan2(y, x)`` in degrees in [-180, 180) (0 = forward,
+    positive to the left)."""
+    P = np.asarray(points, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] < 3:
+        raise ValueError(f"points: expected shape (N, 3) or (N, 5), got {P.shape}")
+    return np.degrees(np.arctan2(P[:, 1], P[:, 0]))
+
+
+def ring_profile(points, ring: int, azimuth_range_deg=None):
+    """One ring's points in azimuth order: the range profile the breakpoint detector reads.
+
+    Parameters
+    ----------
+    points : (N, 5) array_like, x, y, z, intensity, ring.
+    ring : ring id (0 = lowest laser).
+    azimuth_range_deg : (lo, hi), optional: keep azimuths in [lo, hi] degrees.
+
+    Returns
+    -------
+    index : (M,) int64 rows of ``points``, sorted by increasing azimuth.
+    azimuth : (M,) float64 [deg].
+    range : (M,) float64 distance from the sensor [m].
+
+    Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+    """
+    P = np.asarray(points)
+    if P.ndim != 2 or P.shape[1] != 5:
+        raise ValueError(f"points: expected shape (N, 5), got {P.shape}")
+    idx = np.nonzero(P[:, 4] == ring)[0]
+    az = azimuth_deg(P[idx])
+    if azimuth_range_deg is not None:
+        lo, hi = azimuth_range_deg
+        keep = (az >= lo) & (az <= hi)
+        idx, az = idx[keep], az[keep]
+    order = np.argsort(az, kind="stable")
+    idx, az = idx[order], az[order]
+    rng = np.linalg.norm(np.asarray(P[idx, :3], dtype=np.float64), axis=1)
+    return idx, az, rng

@@ -1,0 +1,23 @@
+"""The synthetic VLP-16 + camera world: scenes, sensors, and sequence generation.
+
+Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+"""
+
+from .generate import (
+    GENERATOR_VERSION,
+    PRESETS,
+    SequenceSpec,
+    generate,
+    generate_sequence,
+    verify_manifest,
+    write_manifest,
+)
+from .sensors import VLP16, CameraImage, LidarScan, render_camera, simulate_vlp16, vlp16_directions
+from .world import OBSTACLE_KINDS, Obstacle, Route, World, build_world
+
+__all__ = [
+    "GENERATOR_VERSION", "PRESETS", "SequenceSpec", "generate", "generate_sequence",
+    "verify_manifest", "write_manifest", "VLP16", "CameraImage", "LidarScan", "render_camera",
+    "simulate_vlp16", "vlp16_directions", "OBSTACLE_KINDS", "Obstacle", "Route", "World",
+    "build_world",
+]

@@ -1,0 +1,334 @@
+"""Generate synthetic sequences in the Small Obstacle Dataset layout, with exact ground truth.
+
+Each sequence folder holds the dataset's own files (read by
+:func:`smallobs_lite.data.load_sequence` unchanged) plus a ``ground_truth/`` folder that
+the real dataset does not have::
+
+    <split>/<sequence>/
+      calib.json                      true T_cam_lidar and a coarse T_cam_lidar_coarse
+      image/%010d.png                 1280x720 RGB
+      labels/%010d.png                0 off-road, 1 road, 2..9 obstacle kinds
+      velodyne/%010d.npy              float32 (N, 5) x, y, z, intensity, ring
+      odometry/%010d.npy              [tx, ty, tz, qx, qy, qz, qw]: a noisy, drifting
+                                      estimate (LOAM-like), first frame = identity
+      ground_truth/
+        poses/%010d.npy               true T_world_lidar as [tx, ty, tz, qx, qy, qz, qw]
+        instances/%010d.png           uint16 obstacle instance id per pixel (0 = none)
+        lidar_labels/%010d.npy        uint16 (N, 2) per point: class label, instance id
+        obstacles.json                every obstacle: kind, label, size [m], world pose
+        scene.json                    generator settings: preset, seed, curbs, road, sun
+
+Same preset and seed give byte-identical files. A sequence is written to a temporary
+folder beside its destination and renamed when complete, so an interrupted run leaves
+no half-written sequence.
+
+Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._io import atomic_write_bytes, encode_image, save_npy
+from ..data.calibration import T_CAM_LIDAR_AXES, Calibration
+from ..geometry import matrix_to_quat, se3, se3_inverse, so3_exp
+from .sensors import VLP16, render_camera, simulate_vlp16
+from .world import OBSTACLE_KINDS, build_world
+
+__all__ = ["SequenceSpec", "PRESETS", "generate", "generate_sequence", "write_manifest",
+           "verify_manifest", "GENERATOR_VERSION"]
+
+GENERATOR_VERSION = "1"
+FRAME_DT = 0.1  # [s], one VLP-16 turn at 10 Hz
+
+
+@dataclass(frozen=True)
+class SequenceSpec:
+    """One sequence of a preset."""
+
+    split: str
+    name: str
+    frames: int
+    curbs: bool
+    curvy: bool
+    image_ext: str = ".png"
+
+
+def _course(n_train=8, n_val=2, n_test=2, frames=50) -> tuple[SequenceSpec, ...]:
+    specs = []
+    for split, n in (("train", n_train), ("val", n_val), ("test", n_test)):
+        for i in range(n):
+            curbs = i % 2 == 0
+            specs.append(SequenceSpec(split, f"syn_{split}_{i:02d}_{'curb' if curbs else 'flat'}",
+                                      frames if split == "train" else frames - 10, curbs,
+                                      curvy=i % 3 != 1))
+    return tuple(specs)
+
+
+#: Named sets of sequences. ``samples`` is what data_samples/ holds (about 29 MB);
+#: ``course`` is the larger set for the training chapter, generated into the cache on first
+#: use; ``tiny`` is for tests.
+PRESETS: dict[str, tuple[SequenceSpec, ...]] = {
+    "samples": (
+        SequenceSpec("train", "syn_train_curb", 8, True, True),
+        SequenceSpec("val", "syn_val_flat", 8, False, False),
+        SequenceSpec("test", "syn_test_curb", 12, True, True),
+        SequenceSpec("test", "syn_test_flat", 12, False, True),
+    ),
+    "course": _course(),
+    "tiny": (SequenceSpec("test", "syn_tiny", 3, True, True),),
+}
+
+
+@dataclass
+class _Timing:
+    raycast: list[float] = field(default_factory=list)
+    shading: list[float] = field(default_factory=list)
+    writing: list[float] = field(default_factory=list)
+    total: list[float] = field(default_factory=list)
+
+
+def _odometry_vector(T: np.ndarray) -> np.ndarray:
+    return np.concatenate([T[:3, 3], matrix_to_quat(T[:3, :3])])
+
+
+def _rot_zyx(yaw, pitch, roll) -> np.ndarray:
+    return so3_exp([0, 0, yaw]) @ so3_exp([0, pitch, 0]) @ so3_exp([roll, 0, 0])
+
+
+def _camera(rng: np.random.Generator):
+    """True intrinsics/extrinsics of the ZED-like camera and a coarse extrinsic estimate."""
+    f = rng.uniform(690, 710)
+    K = np.array([[f, 0, 640 + rng.uniform(-8, 8)], [0, f, 360 + rng.uniform(-8, 8)], [0, 0, 1]])
+    # Camera 20-30 cm ahead of and 35-50 cm below the LiDAR, pitched 1.5-3 deg down.
+    c = np.array([rng.uniform(0.2, 0.3), rng.uniform(-0.08, 0.08), -rng.uniform(0.35, 0.5)])
+    tilt = so3_exp([rng.uniform(np.radians(1.5), np.radians(3.0)),   # about camera x: down
+                    rng.uniform(-0.01, 0.01), rng.uniform(-0.006, 0.006)])
+    R = tilt @ T_CAM_LIDAR_AXES[:3, :3]
+    T_true = se3(R, -R @ c)
+    # A marker calibration is off by 0.5-2 deg and 2-10 cm in a random direction.
+    ax = rng.normal(size=3)
+    tr = rng.normal(size=3)
+    err = se3(so3_exp(ax / np.linalg.norm(ax) * np.radians(rng.uniform(0.5, 2.0))),
+              tr / np.linalg.norm(tr) * rng.uniform(0.02, 0.10))
+    return K, T_true, err @ T_true
+
+
+def _trajectory(rng: np.random.Generator, frames: int, s_start: float):
+    """Arc length, lateral offset and speed per frame (5-10 m/s, slowly varying)."""
+    v0 = rng.uniform(5.5, 9.5)
+    v = np.clip(v0 + 0.8 * np.sin(np.arange(frames) * 0.07 + rng.uniform(0, 6)), 5, 10)
+    s = s_start + np.concatenate([[0], np.cumsum(v[:-1] * FRAME_DT)])
+    lateral = 1.6 + 0.25 * np.sin(np.arange(frames) * 0.05 + rng.uniform(0, 6))
+    return s, lateral, v
+
+
+def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
+                      frames: int | None = None, timing: _Timing | None = None,
+                      progress=None) -> Path:
+    """Render and write one sequence to ``dest`` (atomically: temp folder, then rename)."""
+    n = spec.frames if frames is None else frames
+    key = int.from_bytes(hashlib.sha256(spec.name.encode()).digest()[:4], "little")
+    rng = np.random.default_rng([seed, key])
+    s_start = 8.0
+    s, lateral, speed = _trajectory(rng, n, s_start)
+    world = build_world(rng, length=float(s[-1]) + 75.0, curbs=spec.curbs, curvy=spec.curvy,
+                        ego_s_range=(float(s[0]), float(s[-1])), ego_lateral=float(lateral[0]))
+    K, T_cam_lidar, T_coarse = _camera(rng)
+    calib = Calibration(K=K, T_cam_lidar=T_cam_lidar, width=1280, height=720,
+                        T_cam_lidar_coarse=T_coarse,
+                        source=f"smallobs_lite synthetic world (preset {preset}, seed {seed}): "
+                               "T_cam_lidar is exact; T_cam_lidar_coarse is perturbed")
+    T_lidar_cam = se3_inverse(T_cam_lidar)
+    mount = rng.uniform(1.70, 1.85)
+    frame_rng = np.random.default_rng([seed, key, 1])
+
+    tmp = dest.parent / f".tmp-{dest.name}-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        calib.save(tmp / "calib.json")
+        odo = np.eye(4)
+        yaw_bias = frame_rng.normal(0, np.radians(0.03))
+        scale_err = 1.0 + frame_rng.normal(0, 0.01)
+        prev_true = None
+        for k in range(n):
+            t_frame = time.perf_counter()
+            (xy,), (heading,) = world.route.at([s[k]], lateral[k])
+            pitch = np.radians(0.3) * np.sin(k * 0.9) + frame_rng.normal(0, np.radians(0.05))
+            roll = np.radians(0.2) * np.sin(k * 0.7) + frame_rng.normal(0, np.radians(0.05))
+            T_true = se3(_rot_zyx(heading, pitch, roll), [xy[0], xy[1], mount])
+            if prev_true is not None:  # LOAM-like odometry: scaled, noisy, drifting yaw
+                d = se3_inverse(prev_true) @ T_true
+                dn = se3(so3_exp([frame_rng.normal(0, np.radians(0.02)),
+                                  frame_rng.normal(0, np.radians(0.02)),
+                                  yaw_bias + frame_rng.normal(0, np.radians(0.08))]) @ d[:3, :3],
+                         d[:3, 3] * scale_err + frame_rng.normal(0, 0.01, 3))
+                odo = odo @ dn
+            prev_true = T_true
+            tim: dict[str, float] = {}
+            t_ray = time.perf_counter()
+            scan = simulate_vlp16(world, T_true, frame_rng, VLP16())
+            t_lidar = time.perf_counter() - t_ray
+            cam = render_camera(world, T_true @ T_lidar_cam, K, 1280, 720, timings=tim)
+            _write_frame(tmp, k, spec.image_ext, cam, scan, _odometry_vector(odo),
+                         _odometry_vector(T_true), timing)
+            if timing is not None:
+                timing.raycast.append(tim["raycast"] + t_lidar)
+                timing.shading.append(tim["shading"])
+                timing.total.append(time.perf_counter() - t_frame)
+            if progress is not None:
+                progress.update(1)
+        obstacles = [o.to_dict() for o in world.obstacles]
+        atomic_write_bytes(tmp / "ground_truth" / "obstacles.json",
+                           (json.dumps(obstacles, indent=1) + "\n").encode())
+        scene = {
+            "generator_version": GENERATOR_VERSION, "preset": preset, "seed": seed,
+            "sequence": spec.name, "split": spec.split, "frames": n, "frame_dt_s": FRAME_DT,
+            "curbs": spec.curbs, "curb_height_m": round(world.curb_height, 4),
+            "curvy": spec.curvy, "road_width_m": round(world.route.width, 4),
+            "lidar_height_m": round(float(mount), 4),
+            "sun_direction": np.round(world.sun, 4).tolist(),
+            "speed_m_s": np.round(speed, 3).tolist(),
+            "obstacle_kinds": {str(2 + i): k["name"] for i, k in enumerate(OBSTACLE_KINDS)},
+        }
+        atomic_write_bytes(tmp / "ground_truth" / "scene.json",
+                           (json.dumps(scene, indent=1) + "\n").encode())
+        old = None
+        if dest.exists():
+            old = dest.parent / f".old-{dest.name}-{os.getpid()}"
+            os.replace(dest, old)
+        os.replace(tmp, dest)
+        if old is not None:
+            shutil.rmtree(old)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return dest
+
+
+def _write_frame(tmp: Path, k: int, image_ext: str, cam, scan, odometry, true_pose,
+                 timing: _Timing | None) -> None:
+    t0 = time.perf_counter()
+    name = f"{k:010d}"
+    atomic_write_bytes(tmp / "image" / f"{name}{image_ext}", encode_image(cam.image, image_ext))
+    atomic_write_bytes(tmp / "labels" / f"{name}.png", encode_image(cam.label))
+    save_npy(tmp / "velodyne" / f"{name}.npy", scan.points)
+    save_npy(tmp / "odometry" / f"{name}.npy", odometry)
+    gt = tmp / "ground_truth"
+    save_npy(gt / "poses" / f"{name}.npy", true_pose)
+    atomic_write_bytes(gt / "instances" / f"{name}.png", encode_image(cam.instance))
+    save_npy(gt / "lidar_labels" / f"{name}.npy",
+             np.column_stack([scan.label, scan.instance]).astype(np.uint16))
+    if timing is not None:
+        timing.writing.append(time.perf_counter() - t0)
+
+
+def _check_out(out: Path, overwrite: bool) -> Path:
+    out = Path(out).expanduser().resolve()
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder")
+    if out.exists() and any(p for p in out.iterdir() if p.name not in ("README.md",)):
+        if not overwrite:
+            raise FileExistsError(f"--out {out}: folder exists and is not empty "
+                                  "(pass --overwrite to replace its sequences)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise PermissionError(f"--out {out}: not writable ({exc.strerror})") from None
+    return out
+
+
+def generate(out, preset: str = "samples", seed: int = 0, frames: int | None = None,
+             overwrite: bool = False, progress: bool = True, timing: _Timing | None = None
+             ) -> list[Path]:
+    """Generate every sequence of ``preset`` under ``out/{train,val,test}/`` + a manifest.
+
+    Parameters
+    ----------
+    out : destination folder; must be empty or absent unless ``overwrite``.
+    preset : a key of :data:`PRESETS`.
+    seed : the same seed gives byte-identical files.
+    frames : override the number of frames of every sequence (>= 1).
+    overwrite : replace existing sequences of the same names.
+    progress : show a tqdm progress bar (frames).
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"--preset: unknown preset {preset!r} (choose from "
+                         f"{', '.join(sorted(PRESETS))})")
+    if frames is not None and (isinstance(frames, bool) or int(frames) < 1):
+        raise ValueError(f"--frames: must be a positive number of frames, got {frames}")
+    if isinstance(seed, bool) or int(seed) < 0:
+        raise ValueError(f"--seed: must be a non-negative integer, got {seed}")
+    out = _check_out(Path(out), overwrite)
+    specs = PRESETS[preset]
+    total = sum(s.frames if frames is None else frames for s in specs)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total, desc=f"synth {preset}", unit="frame")
+    paths = []
+    try:
+        for spec in specs:
+            dest = out / spec.split / spec.name
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            paths.append(generate_sequence(spec, dest, int(seed), preset, frames, timing, bar))
+    finally:
+        if bar is not None:
+            bar.close()
+    write_manifest(out)
+    return paths
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _data_files(root: Path) -> list[Path]:
+    return sorted(p for p in root.rglob("*") if p.is_file() and p.name not in
+                  ("MANIFEST.sha256", "README.md") and not any(
+                      part.startswith(".") for part in p.relative_to(root).parts))
+
+
+def write_manifest(root) -> Path:
+    """Write ``MANIFEST.sha256`` (``sha256  relative/path`` lines, sorted) for a data folder."""
+    root = Path(root)
+    lines = [f"{_sha256(p)}  {p.relative_to(root).as_posix()}" for p in _data_files(root)]
+    path = root / "MANIFEST.sha256"
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+    return path
+
+
+def verify_manifest(root) -> list[str]:
+    """Problems found checking ``root`` against its MANIFEST.sha256 (empty list: all good)."""
+    root = Path(root)
+    man = root / "MANIFEST.sha256"
+    if not man.is_file():
+        return [f"{man}: missing"]
+    want = {}
+    for line in man.read_text().splitlines():
+        digest, rel = line.split("  ", 1)
+        want[rel] = digest
+    have = {p.relative_to(root).as_posix(): p for p in _data_files(root)}
+    problems = [f"missing: {rel}" for rel in sorted(set(want) - set(have))]
+    problems += [f"not in manifest: {rel}" for rel in sorted(set(have) - set(want))]
+    problems += [f"sha256 differs: {rel}" for rel in sorted(set(want) & set(have))
+                 if _sha256(have[rel]) != want[rel]]
+    return problems

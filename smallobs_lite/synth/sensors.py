@@ -1,0 +1,250 @@
+"""The two simulated sensors: a Velodyne VLP-16 and a ZED-left-like pinhole camera.
+
+VLP-16 model: 16 lasers at the firing-order elevations of
+:data:`smallobs_lite.data.VLP16_FIRING_ORDER_DEG`, 1,800 firings per turn (0.2 deg steps
+at 10 Hz), the head spinning clockwise seen from above (azimuth = -atan2(y, x)), points
+stored one firing after another in laser order, ring = elevation order. Ranges carry
+Gaussian noise (sigma 1.2 cm) and 2 mm quantisation; returns under 0.9 m or beyond 100 m,
+rays that hit nothing and random drop-outs are absent, as in real clouds. The scan is
+motion-compensated (all rays from one pose): a simplification, stated here once.
+
+Camera model: an ideal pinhole (undistorted, like the ZED's rectified left image),
+Lambertian shading with a sun, ray-traced shadows on the ground, world-anchored
+texture so that patches look the same from frame to frame (template matching needs it).
+
+Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..data.rings import VLP16_FIRING_ORDER_DEG, VLP16_LASER_TO_RING
+from .world import NTHREADS, TEX_GROUND, World
+
+__all__ = ["VLP16", "LidarScan", "simulate_vlp16", "CameraImage", "render_camera",
+           "vlp16_directions"]
+
+
+@dataclass(frozen=True)
+class VLP16:
+    """Sensor parameters (defaults from the VLP-16 manual and REFERENCE.md section 8)."""
+
+    azimuth_step_deg: float = 0.2  # 10 Hz
+    range_sigma: float = 0.012  # [m]
+    range_resolution: float = 0.002  # [m]
+    min_range: float = 0.9  # [m]
+    max_range: float = 100.0  # [m]
+    dropout: float = 0.01  # random loss probability per return
+
+    @property
+    def firings(self) -> int:
+        return int(round(360.0 / self.azimuth_step_deg))
+
+
+def vlp16_directions(sensor: VLP16 = VLP16(), start_azimuth_deg: float = 180.0):
+    """Unit ray directions in the LiDAR frame, in firing order.
+
+    Returns
+    -------
+    dirs : (F * 16, 3) float64; laser : (F * 16,) laser id 0..15 (firing order);
+    firing : (F * 16,) firing index 0..F-1.
+    """
+    F = sensor.firings
+    az = np.radians(start_azimuth_deg + sensor.azimuth_step_deg * np.arange(F))
+    el = np.radians(VLP16_FIRING_ORDER_DEG)
+    A = np.repeat(-az, 16)  # clockwise spin: atan2(y, x) decreases with firing index
+    E = np.tile(el, F)
+    dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], axis=1)
+    return dirs, np.tile(np.arange(16), F), np.repeat(np.arange(F), 16)
+
+
+@dataclass
+class LidarScan:
+    """A simulated scan: points as the dataset stores them, plus per-point ground truth."""
+
+    points: np.ndarray  # (N, 5) float32 x, y, z, intensity, ring
+    label: np.ndarray  # (N,) uint8 class of the surface hit
+    instance: np.ndarray  # (N,) uint16 obstacle instance id (0 = none)
+
+
+def simulate_vlp16(world: World, T_world_lidar: np.ndarray, rng: np.random.Generator,
+                   sensor: VLP16 = VLP16()) -> LidarScan:
+    """Cast one VLP-16 sweep from pose ``T_world_lidar`` (4x4) into ``world``."""
+    o3d = _o3d()
+    dirs_l, laser, _ = vlp16_directions(sensor)
+    R, t = T_world_lidar[:3, :3], T_world_lidar[:3, 3]
+    dirs_w = dirs_l @ R.T
+    rays = np.concatenate([np.broadcast_to(t, dirs_w.shape), dirs_w], axis=1).astype(np.float32)
+    hit = world.scene.cast_rays(o3d.core.Tensor(rays), nthreads=NTHREADS)
+    t_hit = hit["t_hit"].numpy().astype(np.float64)
+    gid = hit["geometry_ids"].numpy().astype(np.int64)
+    normal = hit["primitive_normals"].numpy().astype(np.float64)
+    found = np.isfinite(t_hit)
+    gid = np.where(found, gid, world.table["miss"])
+    r = t_hit + rng.normal(0.0, sensor.range_sigma, t_hit.shape)
+    r = np.round(r / sensor.range_resolution) * sensor.range_resolution
+    cos_inc = np.abs(np.sum(normal * dirs_w, axis=1))
+    refl = world.table["reflectivity"][gid]
+    # Weak, grazing and far returns are lost more often than strong ones.
+    p_loss = sensor.dropout + 0.4 * np.clip((np.where(found, r, 0) - 50.0) / 50.0, 0, 1) * (
+        1.0 - np.clip(refl * cos_inc * 2.0, 0, 1))
+    keep = found & (r >= sensor.min_range) & (r <= sensor.max_range)
+    keep &= rng.random(t_hit.shape) >= p_loss
+    intensity = np.clip(np.round(100.0 * refl * (0.3 + 0.7 * cos_inc)
+                                 + rng.normal(0, 1.5, t_hit.shape)), 0, 255)
+    xyz = dirs_l * r[:, None]
+    pts = np.column_stack([xyz, intensity, VLP16_LASER_TO_RING[laser]])[keep].astype(np.float32)
+    return LidarScan(points=pts, label=world.table["label"][gid[keep]],
+                     instance=world.table["instance"][gid[keep]])
+
+
+@dataclass
+class CameraImage:
+    """A rendered frame: the RGB image and its exact per-pixel ground truth."""
+
+    image: np.ndarray  # (H, W, 3) uint8 RGB
+    label: np.ndarray  # (H, W) uint8
+    instance: np.ndarray  # (H, W) uint16
+    depth: np.ndarray  # (H, W) float32 distance along the ray [m], inf for sky
+
+
+def _o3d():
+    from ..environment import import_open3d
+
+    return import_open3d()
+
+
+def _sample_wrap(tile: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear lookup of a periodic tile at (H, W) maps of float coordinates [cells]."""
+    import cv2
+
+    n = np.float32(tile.shape[0])
+    inv = np.float32(1.0) / n
+
+    def wrap(x):
+        # Into [0, n): remap's own wrapping of far-out coordinates is slow, and np.mod on
+        # floats is ~15x slower than this.
+        x = x.astype(np.float32, copy=False)
+        return x - np.floor(x * inv) * n
+
+    return cv2.remap(tile, wrap(u), wrap(v), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+
+
+_RAY_CACHE: dict[tuple, np.ndarray] = {}
+
+
+def _camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Unit ray directions (H*W, 3) float32 in the camera frame, cached per camera."""
+    key = (tuple(np.round(K.ravel(), 9)), width, height)
+    d = _RAY_CACHE.get(key)
+    if d is None:
+        u, v = np.meshgrid(np.arange(width, dtype=np.float64),
+                           np.arange(height, dtype=np.float64))
+        d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+        d = d.reshape(-1, 3)
+        d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+        if len(_RAY_CACHE) > 4:
+            _RAY_CACHE.clear()
+        _RAY_CACHE[key] = d
+    return d
+
+
+def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: int,
+                  height: int, exposure: float = 1.0, timings: dict | None = None
+                  ) -> CameraImage:
+    """Ray-trace one camera image, with labels, instance ids and depth.
+
+    Parameters
+    ----------
+    world : the scene.
+    T_world_cam : (4, 4) camera pose (camera optical frame -> world).
+    K : (3, 3) intrinsics [px]; pixel (i, j) is centred on (u, v) = (i, j).
+    width, height : image size [px].
+    exposure : overall brightness factor.
+    timings : optional dict that receives "raycast" and "shading" seconds.
+    """
+    import time
+
+    import cv2
+
+    o3d = _o3d()
+    t0 = time.perf_counter()
+    R = T_world_cam[:3, :3].astype(np.float32)
+    t = T_world_cam[:3, 3].astype(np.float32)
+    import torch
+
+    d_cam = _camera_rays(K, width, height)
+    D = torch.from_numpy(d_cam) @ torch.from_numpy(R).T  # world ray directions (N, 3)
+    rays = torch.cat([torch.from_numpy(t).expand_as(D), D], dim=1).numpy()
+    hit = world.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=NTHREADS)
+    t_hit = hit["t_hit"].numpy()
+    found = np.isfinite(t_hit)
+    gid = hit["geometry_ids"].numpy().astype(np.int64)
+    gid[~found] = world.table["miss"]
+    n = hit["primitive_normals"].numpy()
+    t1 = time.perf_counter()
+
+    # Shading runs in torch: its element-wise kernels use both cores, numpy's only one.
+    tab = world.table
+    gid_t = torch.from_numpy(gid)
+    th = torch.from_numpy(t_hit)
+    found_t = torch.from_numpy(found)
+    t_safe = torch.where(found_t, th, 0.0)
+    dx, dy, dz = D[:, 0], D[:, 1], D[:, 2]
+    px, py, pz = t_safe * dx + float(t[0]), t_safe * dy + float(t[1]), t_safe * dz + float(t[2])
+    # One gather of a packed per-geometry table instead of one per attribute.
+    colour = np.power(tab["rgb"], 1 / 2.2).astype(np.float32) * np.float32(255.0)
+    colour[tab["miss"]] = np.float32(255.0) * np.power(
+        np.array([0.55, 0.70, 0.92], np.float32), np.float32(1 / 2.2))
+    packed = np.column_stack([colour, tab["texture"], tab["tex_kind"] == TEX_GROUND,
+                              tab["label"], tab["instance"]]).astype(np.float32)
+    per_px = torch.index_select(torch.from_numpy(packed), 0, gid_t)
+    ground = per_px[:, 4] > 0.5
+    a = torch.where(ground, px, px + py).reshape(height, width).numpy()
+    b = torch.where(ground, py, pz).reshape(height, width).numpy()
+    fine, coarse = world.noise
+    # The fine octave (4 cm cells) fades out where a pixel covers several cells, so that
+    # distant asphalt does not sparkle from frame to frame.
+    w_fine = torch.exp(-torch.square(t_safe * (1.0 / (K[0, 0] * 0.04))))
+    tex = 0.6 * w_fine * torch.from_numpy(_sample_wrap(fine, a * 25, b * 25)).reshape(-1)
+    tex += 0.4 * torch.from_numpy(_sample_wrap(coarse, a * 2.0, b * 2.0)).reshape(-1)
+    # Lambert term with normals turned towards the camera.
+    n_t = torch.from_numpy(n)
+    sun = torch.from_numpy(world.sun.astype(np.float32))
+    ndotd = (n_t * D).sum(1)
+    ndots = n_t @ sun
+    diffuse = torch.clamp(torch.where(ndotd > 0, -ndots, ndots), min=0)
+    if world.shadow is not None:  # ground shadows from the per-sequence sun-visibility map
+        on_ground = found_t & (pz < world.curb_height + 0.03)
+        inv = 1.0 / world.shadow_cell
+        u = ((px - world.shadow_origin[0]) * inv).reshape(height, width).numpy()
+        v = ((py - world.shadow_origin[1]) * inv).reshape(height, width).numpy()
+        lit = torch.from_numpy(_sample_grid(world.shadow, u, v)).reshape(-1)
+        diffuse = torch.where(on_ground, diffuse * lit, diffuse)
+    gain = (1.0 + per_px[:, 3] * tex) * (0.35 + 0.75 * diffuse)
+    # Sky (the table's "miss" row holds its colour): brighter towards the zenith.
+    gain = torch.where(found_t, gain, 0.9 + 0.1 * torch.clamp(dz, 0, 1)) * float(exposure)
+    # sRGB(c * g) = sRGB(c) * g^(1/2.2): gamma is applied to the few geometry colours and
+    # to the one gain per pixel instead of to three channels per pixel.
+    g = torch.pow(torch.clamp(gain, min=0), 1 / 2.2)
+    rgb = per_px[:, :3] * g[:, None]
+    img = torch.clamp(rgb, 0, 255).to(torch.uint8).numpy().reshape(height, width, 3)
+    label = per_px[:, 5].to(torch.uint8).numpy().reshape(height, width)
+    inst = per_px[:, 6].to(torch.int32).numpy().astype(np.uint16).reshape(height, width)
+    img = cv2.GaussianBlur(img, (3, 3), 0.6)  # lens softness; also anti-aliases edges
+    depth = np.where(found, t_hit, np.float32(np.inf)).reshape(height, width)
+    if timings is not None:
+        timings["raycast"] = timings.get("raycast", 0.0) + (t1 - t0)
+        timings["shading"] = timings.get("shading", 0.0) + (time.perf_counter() - t1)
+    return CameraImage(image=img, label=label, instance=inst, depth=depth)
+
+
+def _sample_grid(grid: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear lookup of a (non-periodic) grid at (H, W) maps; outside counts as 1 (lit)."""
+    import cv2
+
+    return cv2.remap(grid, u.astype(np.float32, copy=False), v.astype(np.float32, copy=False),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=1.0)

@@ -1,0 +1,70 @@
+"""Statistics of synthetic sequences from their ground truth: how often obstacles are
+seen by the camera and hit by the sparse LiDAR, by distance.
+
+Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .._io import load_npy, read_uint16_png
+from ..geometry import pose_from_odometry
+
+__all__ = ["DISTANCE_BANDS", "obstacle_visibility", "summarise_visibility"]
+
+#: Distance bands [m] used across the course (0-10, 10-20, ..., 50-60).
+DISTANCE_BANDS = tuple((lo, lo + 10) for lo in range(0, 60, 10))
+
+
+def obstacle_visibility(seq_dir, min_pixels: int = 1) -> list[dict]:
+    """One row per (frame, obstacle instance visible in the image).
+
+    Parameters
+    ----------
+    seq_dir : a synthetic sequence folder (needs ``ground_truth/``).
+    min_pixels : an instance counts as visible with at least this many pixels.
+
+    Returns
+    -------
+    list of dict with keys ``frame``, ``instance``, ``kind``, ``distance`` [m, horizontal
+    from the LiDAR], ``pixels``, ``lidar_points`` (points of that instance in the scan).
+    """
+    seq_dir = Path(seq_dir)
+    gt = seq_dir / "ground_truth"
+    obstacles = {o["instance"]: o for o in json.loads((gt / "obstacles.json").read_text())}
+    rows = []
+    for pose_file in sorted((gt / "poses").glob("*.npy")):
+        name = pose_file.stem
+        T = pose_from_odometry(load_npy(pose_file))
+        inst_img = read_uint16_png(gt / "instances" / f"{name}.png")
+        ids, counts = np.unique(inst_img[inst_img > 0], return_counts=True)
+        pts_lab = load_npy(gt / "lidar_labels" / f"{name}.npy")
+        hit_ids, hit_counts = np.unique(pts_lab[pts_lab[:, 1] > 0, 1], return_counts=True)
+        hits = dict(zip(hit_ids.tolist(), hit_counts.tolist(), strict=True))
+        for i, c in zip(ids.tolist(), counts.tolist(), strict=True):
+            if c < min_pixels:
+                continue
+            o = obstacles[i]
+            rel = np.asarray(o["position"][:2]) - T[:2, 3]
+            rows.append({"frame": int(name), "instance": i, "kind": o["kind"],
+                         "distance": float(np.hypot(*rel)), "pixels": int(c),
+                         "lidar_points": int(hits.get(i, 0))})
+    return rows
+
+
+def summarise_visibility(rows: list[dict], bands=DISTANCE_BANDS) -> list[dict]:
+    """Per distance band: visible instance-frames and the fraction hit by >= 1 point."""
+    out = []
+    for lo, hi in bands:
+        sel = [r for r in rows if lo <= r["distance"] < hi]
+        hit = sum(1 for r in sel if r["lidar_points"] > 0)
+        out.append({"band": f"{lo}-{hi} m", "visible": len(sel), "hit": hit,
+                    "fraction_hit": hit / len(sel) if sel else float("nan"),
+                    "median_points_when_hit": float(np.median(
+                        [r["lidar_points"] for r in sel if r["lidar_points"] > 0]))
+                    if hit else 0.0})
+    return out

@@ -1,0 +1,471 @@
+"""The synthetic scene: a road with or without curbs, its surroundings and small obstacles.
+
+Every surface is a triangle mesh in one Open3D ``RaycastingScene`` that both sensors
+see. Each mesh has a row in :class:`SceneTable` (class label, instance id, colour,
+texture, LiDAR reflectivity), indexed by the ``geometry_ids`` the ray caster returns,
+so labels of pixels and LiDAR points come for free.
+
+World frame: z up, the road surface at z = 0 (the route starts at the origin, heading +x).
+Label values: 0 off-road, 1 road, 2..9 small-obstacle kinds (:data:`OBSTACLE_KINDS`).
+
+Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..environment import import_open3d
+
+__all__ = [
+    "OBSTACLE_KINDS",
+    "ROAD_RGB",
+    "Route",
+    "Obstacle",
+    "SceneTable",
+    "World",
+    "build_world",
+]
+
+#: The eight obstacle kinds: label value = 2 + index. Sizes are (length, width, height)
+#: ranges [m]; the longest side stays within 10-50 cm as in the Small Obstacle Dataset.
+OBSTACLE_KINDS = (
+    {"name": "stone", "size": ((0.12, 0.35), (0.10, 0.30), (0.08, 0.22))},
+    {"name": "brick", "size": ((0.22, 0.24), (0.10, 0.12), (0.07, 0.09))},
+    {"name": "plastic", "size": ((0.20, 0.45), (0.15, 0.35), (0.08, 0.18))},
+    {"name": "cardboard", "size": ((0.25, 0.50), (0.20, 0.40), (0.15, 0.35))},
+    {"name": "wood", "size": ((0.30, 0.50), (0.06, 0.14), (0.05, 0.12))},
+    {"name": "animal", "size": ((0.35, 0.50), (0.18, 0.28), (0.15, 0.25))},
+    {"name": "tyre", "size": ((0.35, 0.50), (0.35, 0.50), (0.12, 0.20))},
+    {"name": "cone", "size": ((0.20, 0.35), (0.20, 0.35), (0.25, 0.45))},
+)
+_KIND_RGB = {
+    "stone": (0.42, 0.40, 0.38), "brick": (0.55, 0.25, 0.18), "plastic": (0.20, 0.25, 0.55),
+    "cardboard": (0.58, 0.45, 0.30), "wood": (0.45, 0.33, 0.20), "animal": (0.50, 0.42, 0.33),
+    "tyre": (0.10, 0.10, 0.10), "cone": (0.85, 0.35, 0.10),
+}
+#: Asphalt albedo (linear RGB). Obstacles "close to the road's colour" are drawn near it.
+ROAD_RGB = np.array([0.30, 0.30, 0.31])
+
+#: Threads for Open3D's ray caster. Its default (0) sizes the pool from the host's
+#: hardware threads, not this process's CPU affinity: on a 2-core slice of a big host it
+#: runs twice as slow and its idle workers starve the numpy code that follows.
+NTHREADS = max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+               else (os.cpu_count() or 1))
+
+# Texture kinds: how the world-anchored noise is looked up at a hit point.
+TEX_GROUND, TEX_VERTICAL = 0, 1
+
+
+@dataclass
+class Route:
+    """The road centreline, sampled every ``ds`` metres.
+
+    Attributes
+    ----------
+    xy : (M, 2) centreline points [m]; heading : (M,) [rad]; s : (M,) arc length [m].
+    width : road width [m].
+    """
+
+    xy: np.ndarray
+    heading: np.ndarray
+    s: np.ndarray
+    width: float
+
+    def at(self, s: np.ndarray, lateral: np.ndarray | float = 0.0):
+        """World (x, y) and heading at arc length ``s`` and lateral offset (left +) [m]."""
+        s = np.asarray(s, dtype=np.float64)
+        x = np.interp(s, self.s, self.xy[:, 0])
+        y = np.interp(s, self.s, self.xy[:, 1])
+        h = np.interp(s, self.s, np.unwrap(self.heading))
+        lat = np.asarray(lateral, dtype=np.float64)
+        return np.stack([x - lat * np.sin(h), y + lat * np.cos(h)], axis=-1), h
+
+
+@dataclass
+class Obstacle:
+    """One small obstacle instance (ground truth, saved in ``obstacles.json``)."""
+
+    instance: int
+    kind: int  # index into OBSTACLE_KINDS; label value is 2 + kind
+    position: np.ndarray  # world (x, y, z) of the footprint centre [m]
+    size: np.ndarray  # (length, width, height) [m]
+    yaw: float  # [rad]
+    rgb: tuple[float, float, float]
+    road_coloured: bool
+    s: float  # arc length along the route [m]
+    lateral: float  # left of the centreline [m]
+
+    def to_dict(self) -> dict:
+        return {
+            "instance": self.instance, "kind": OBSTACLE_KINDS[self.kind]["name"],
+            "label": 2 + self.kind, "position": np.round(self.position, 4).tolist(),
+            "size": np.round(self.size, 4).tolist(), "yaw": round(float(self.yaw), 4),
+            "road_coloured": self.road_coloured, "s": round(self.s, 3),
+            "lateral": round(self.lateral, 3),
+        }
+
+
+@dataclass
+class SceneTable:
+    """Per-geometry attributes, indexed by the ray caster's geometry id."""
+
+    label: list[int] = field(default_factory=list)
+    instance: list[int] = field(default_factory=list)
+    rgb: list[tuple[float, float, float]] = field(default_factory=list)
+    texture: list[float] = field(default_factory=list)  # noise amplitude (0 = flat colour)
+    tex_kind: list[int] = field(default_factory=list)
+    reflectivity: list[float] = field(default_factory=list)  # LiDAR, 0..1 diffuse, >1 retro
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        # One extra row (index = len) stands for "no hit": sky, label 0, no return.
+        n = len(self.label)
+        out = {
+            "label": np.array(self.label + [0], dtype=np.uint8),
+            "instance": np.array(self.instance + [0], dtype=np.uint16),
+            "rgb": np.array(self.rgb + [(0.0, 0.0, 0.0)], dtype=np.float32),
+            "texture": np.array(self.texture + [0.0], dtype=np.float32),
+            "tex_kind": np.array(self.tex_kind + [0], dtype=np.uint8),
+            "reflectivity": np.array(self.reflectivity + [0.0], dtype=np.float32),
+        }
+        out["miss"] = np.int64(n)
+        return out
+
+
+@dataclass
+class World:
+    """A built scene: the ray caster, its attribute table, the route and the obstacles."""
+
+    scene: object  # open3d.t.geometry.RaycastingScene
+    table: dict[str, np.ndarray]
+    route: Route
+    obstacles: list[Obstacle]
+    curbs: bool
+    curb_height: float
+    sun: np.ndarray  # unit vector towards the sun (world)
+    noise: tuple[np.ndarray, np.ndarray]  # fine and coarse texture tiles
+    num_geometries: int
+    shadow: np.ndarray | None = None  # (H, W) float32 1 lit / 0 shadow on the ground grid
+    shadow_origin: tuple[float, float] = (0.0, 0.0)  # world (x, y) of cell (0, 0) [m]
+    shadow_cell: float = 0.1  # [m]
+
+
+def _shadow_map(scene, o3d, route: Route, sun: np.ndarray, margin: float = 25.0,
+                cell: float = 0.1):
+    """Sun visibility on a ground grid around the route (the scene is static, so the
+    shadows on the ground are computed once per sequence, not per pixel per frame)."""
+    lo = route.xy.min(0) - margin
+    hi = route.xy.max(0) + margin
+    nx, ny = (np.ceil((hi - lo) / cell)).astype(int)
+    gx, gy = np.meshgrid(lo[0] + cell * np.arange(nx), lo[1] + cell * np.arange(ny))
+    rays = np.empty((gx.size, 6), dtype=np.float32)
+    rays[:, 0], rays[:, 1], rays[:, 2] = gx.ravel(), gy.ravel(), 0.01
+    rays[:, 3:] = sun
+    occ = scene.test_occlusions(o3d.core.Tensor.from_numpy(rays), nthreads=NTHREADS).numpy()
+    return (~occ).astype(np.float32).reshape(ny, nx), (float(lo[0]), float(lo[1])), cell
+
+
+# ------------------------------------------------------------------------- meshes
+
+
+def _strip(route: Route, l0: float, l1: float, z0: float, z1: float | None = None,
+           s_range=None):
+    """Triangles of a band along the route between lateral offsets l0 < l1.
+
+    With ``z1`` given, the band is vertical at lateral ``l0`` from height z0 to z1 (a curb
+    face); otherwise it is horizontal at height z0.
+    """
+    s = route.s if s_range is None else route.s[(route.s >= s_range[0]) & (route.s <= s_range[1])]
+    if z1 is None:
+        a, _ = route.at(s, l0)
+        b, _ = route.at(s, l1)
+        va = np.column_stack([a, np.full(len(s), z0)])
+        vb = np.column_stack([b, np.full(len(s), z0)])
+    else:
+        a, _ = route.at(s, l0)
+        va = np.column_stack([a, np.full(len(s), z0)])
+        vb = np.column_stack([a, np.full(len(s), z1)])
+    verts = np.vstack([va, vb])
+    n = len(s)
+    i = np.arange(n - 1)
+    tris = np.vstack([np.column_stack([i, i + 1, n + i]),
+                      np.column_stack([i + 1, n + i + 1, n + i])])
+    return verts, tris
+
+
+def _box(size, center, yaw=0.0):
+    L, W, H = size
+    corners = np.array([[sx * L / 2, sy * W / 2, sz * H] for sz in (0, 1) for sy in (-1, 1)
+                        for sx in (-1, 1)])
+    tris = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                     [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+    return _place(corners, tris, center, yaw)
+
+
+def _place(verts, tris, center, yaw):
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    return verts @ R.T + np.asarray(center, dtype=np.float64), np.asarray(tris)
+
+
+def _legacy_to_arrays(mesh):
+    return np.asarray(mesh.vertices).copy(), np.asarray(mesh.triangles).copy()
+
+
+def _obstacle_mesh(o3d, kind: str, size, rng: np.random.Generator):
+    """Vertices (base at z = 0, centred) and triangles of one obstacle of ``size``."""
+    L, W, H = size
+    if kind in ("brick", "cardboard"):
+        return _box(size, (0, 0, 0))
+    if kind == "stone":
+        m = o3d.geometry.TriangleMesh.create_sphere(0.5, resolution=6)
+        v, t = _legacy_to_arrays(m)
+        v *= 1.0 + rng.uniform(-0.18, 0.18, (len(v), 1))
+    elif kind == "plastic":
+        m = o3d.geometry.TriangleMesh.create_sphere(0.5, resolution=6)
+        v, t = _legacy_to_arrays(m)
+        v *= 1.0 + rng.uniform(-0.25, 0.1, (len(v), 1))
+    elif kind == "animal":
+        body = o3d.geometry.TriangleMesh.create_sphere(0.5, resolution=8)
+        v, t = _legacy_to_arrays(body)
+    elif kind == "wood":
+        m = o3d.geometry.TriangleMesh.create_cylinder(0.5, 1.0, resolution=10)
+        v, t = _legacy_to_arrays(m)
+        v = v[:, [2, 0, 1]]  # lie the log along x
+    elif kind == "tyre":
+        m = o3d.geometry.TriangleMesh.create_torus(0.36, 0.14, radial_resolution=16,
+                                                   tubular_resolution=8)
+        v, t = _legacy_to_arrays(m)
+    elif kind == "cone":
+        m = o3d.geometry.TriangleMesh.create_cone(0.5, 1.0, resolution=12)
+        v, t = _legacy_to_arrays(m)
+    else:  # pragma: no cover - kinds are a closed list
+        raise ValueError(f"unknown obstacle kind {kind!r}")
+    lo, hi = v.min(0), v.max(0)
+    v = (v - (lo + hi) / 2) / np.maximum(hi - lo, 1e-9) * np.array([L, W, H])
+    v[:, 2] += H / 2
+    return v, t
+
+
+# ------------------------------------------------------------------------- building
+
+
+def make_route(rng: np.random.Generator, length: float, width: float, curvy: bool,
+               ds: float = 0.5) -> Route:
+    """A centreline of straight pieces and constant-curvature bends (radius 35-120 m)."""
+    n = int(np.ceil(length / ds)) + 1
+    s = np.arange(n) * ds
+    kappa = np.zeros(n)
+    if curvy:
+        pos = rng.uniform(15, 40)
+        while pos < length:
+            seg = rng.uniform(20, 45)
+            radius = rng.uniform(35, 120) * rng.choice([-1, 1])
+            kappa[(s >= pos) & (s < pos + seg)] = 1.0 / radius
+            pos += seg + rng.uniform(15, 40)
+    heading = np.concatenate([[0.0], np.cumsum(kappa[:-1] * ds)])
+    xy = np.column_stack([np.cumsum(np.cos(heading)) * ds, np.cumsum(np.sin(heading)) * ds])
+    xy -= xy[0]
+    return Route(xy=xy, heading=heading, s=s, width=width)
+
+
+class _Builder:
+    def __init__(self, o3d):
+        self.o3d = o3d
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.table = SceneTable()
+
+    def add(self, verts, tris, label, rgb, texture=0.06, tex_kind=TEX_VERTICAL,
+            reflectivity=0.2, instance=0):
+        o3d = self.o3d
+        mesh = o3d.t.geometry.TriangleMesh()
+        mesh.vertex.positions = o3d.core.Tensor(np.asarray(verts, dtype=np.float32))
+        mesh.triangle.indices = o3d.core.Tensor(np.asarray(tris, dtype=np.int32))
+        gid = self.scene.add_triangles(mesh)
+        assert gid == len(self.table.label)
+        t = self.table
+        t.label.append(label)
+        t.instance.append(instance)
+        t.rgb.append(tuple(float(c) for c in rgb))
+        t.texture.append(texture)
+        t.tex_kind.append(tex_kind)
+        t.reflectivity.append(reflectivity)
+        return gid
+
+
+def _noise_tile(rng: np.random.Generator, size: int, smooth: int) -> np.ndarray:
+    """A periodic, smooth value-noise tile in [-1, 1] (float32, size x size)."""
+    import cv2
+
+    base = rng.uniform(-1, 1, (size // smooth, size // smooth)).astype(np.float32)
+    big = np.tile(base, (3, 3))
+    up = cv2.resize(big, (3 * size, 3 * size), interpolation=cv2.INTER_CUBIC)
+    tile = up[size:2 * size, size:2 * size]
+    return (tile / max(np.abs(tile).max(), 1e-6)).astype(np.float32)
+
+
+def build_world(rng: np.random.Generator, *, length: float, curbs: bool, curvy: bool,
+                ego_s_range: tuple[float, float], ego_lateral: float,
+                obstacle_spacing: tuple[float, float] = (7.0, 20.0),
+                road_coloured_fraction: float = 0.4) -> World:
+    """Build one sequence's scene.
+
+    Parameters
+    ----------
+    rng : the sequence's random generator (everything below draws from it, in order).
+    length : route length [m]; covers the ego path plus 70 m ahead.
+    curbs : elevated curbs (10-15 cm) and sidewalks, or road flush with the ground.
+    curvy : bends in the route.
+    ego_s_range : the arc-length interval the vehicle drives [m] (obstacles are placed
+        5-60 m ahead of it).
+    ego_lateral : the vehicle's lateral offset (left +) [m].
+    obstacle_spacing : distance between consecutive obstacles along the route [m].
+    road_coloured_fraction : share of obstacles coloured close to the asphalt.
+    """
+    o3d = import_open3d()
+    b = _Builder(o3d)
+    width = float(rng.uniform(6.5, 8.0))
+    route = make_route(rng, length, width, curvy)
+    half = width / 2
+    curb_h = float(rng.uniform(0.10, 0.15)) if curbs else 0.0
+    road_rgb = ROAD_RGB * rng.uniform(0.85, 1.15)
+
+    # Road surface (label 1) and, with curbs, curb faces + sidewalks (label 0).
+    v, t = _strip(route, -half, half, 0.0)
+    b.add(v, t, 1, road_rgb, texture=0.22, tex_kind=TEX_GROUND, reflectivity=0.10)
+    side_w = float(rng.uniform(2.0, 3.5))
+    if curbs:
+        for sgn in (-1, 1):
+            v, t = _strip(route, sgn * half, 0, 0.0, curb_h)
+            b.add(v, t, 0, (0.55, 0.55, 0.52), texture=0.05, reflectivity=0.30)
+            lo, hi = sorted([sgn * half, sgn * (half + side_w)])
+            v, t = _strip(route, lo, hi, curb_h)
+            b.add(v, t, 0, (0.50, 0.48, 0.45), texture=0.12, tex_kind=TEX_GROUND,
+                  reflectivity=0.25)
+            v, t = _strip(route, sgn * (half + side_w), 0, 0.0, curb_h)
+            b.add(v, t, 0, (0.50, 0.48, 0.45), texture=0.05, reflectivity=0.25)
+    # Off-road ground: one large quad just below the road so the road wins every ray.
+    c = route.xy.mean(0)
+    ext = length + 200
+    gv = np.array([[c[0] - ext, c[1] - ext, -0.004], [c[0] + ext, c[1] - ext, -0.004],
+                   [c[0] + ext, c[1] + ext, -0.004], [c[0] - ext, c[1] + ext, -0.004]])
+    ground_rgb = (0.33, 0.36, 0.22) if rng.random() < 0.5 else (0.40, 0.34, 0.26)
+    b.add(gv, [[0, 1, 2], [0, 2, 3]], 0, ground_rgb, texture=0.25, tex_kind=TEX_GROUND,
+          reflectivity=0.35)
+
+    # Flat road decals (label 1: road): lane markings, stains, patches, and look-alikes
+    # of obstacles with no height. They are 3-6 mm above the asphalt, below LiDAR noise.
+    def decal(s0, lat, L, W, yaw, rgb, refl, z=0.004, poly=None):
+        (xy,), (h,) = route.at([s0], lat)
+        if poly is None:
+            verts, tris = _box((L, W, 0.0), (xy[0], xy[1], z), h + yaw)
+            verts, tris = verts[:4], np.array([[0, 2, 1], [1, 2, 3]])
+        else:
+            ang = np.linspace(0, 2 * np.pi, poly, endpoint=False)
+            rad = 1.0 + rng.uniform(-0.35, 0.25, poly)
+            ring = np.column_stack([np.cos(ang) * rad * L / 2, np.sin(ang) * rad * W / 2,
+                                    np.zeros(poly)])
+            verts = np.vstack([[0, 0, 0], ring])
+            tris = np.array([[0, 1 + k, 1 + (k + 1) % poly] for k in range(poly)])
+            verts, tris = _place(verts, tris, (xy[0], xy[1], z), h + yaw)
+        b.add(verts, tris, 1, rgb, texture=0.06, tex_kind=TEX_GROUND, reflectivity=refl)
+
+    for s0 in np.arange(rng.uniform(0, 9), length - 3, 9.0):  # dashed centre line
+        decal(s0 + 1.5, 0.0, 3.0, 0.15, 0.0, (0.80, 0.80, 0.78), 0.60)
+    s_lo, s_hi = ego_s_range[0], min(ego_s_range[1] + 65.0, length - 2)
+    n_decals = int((s_hi - s_lo) / 6)
+    for _ in range(n_decals):
+        s0 = rng.uniform(s_lo, s_hi)
+        lat = rng.uniform(-half + 0.4, half - 0.4)
+        kind = rng.choice(["stain", "patch", "lookalike"], p=[0.4, 0.3, 0.3])
+        if kind == "stain":
+            d = rng.uniform(0.3, 1.5)
+            decal(s0, lat, d, d * rng.uniform(0.5, 1.0), rng.uniform(0, np.pi),
+                  road_rgb * rng.uniform(0.35, 0.65), 0.06, z=0.003, poly=9)
+        elif kind == "patch":
+            decal(s0, lat, rng.uniform(0.8, 3.0), rng.uniform(0.5, 2.0), rng.uniform(-0.2, 0.2),
+                  road_rgb * rng.uniform(0.7, 1.35), 0.12, z=0.005)
+        else:  # flat look-alike of an obstacle: same colours and size, no height
+            k = OBSTACLE_KINDS[int(rng.integers(len(OBSTACLE_KINDS)))]
+            L = rng.uniform(*k["size"][0])
+            W = rng.uniform(*k["size"][1])
+            decal(s0, lat, L, W, rng.uniform(0, np.pi), np.array(_KIND_RGB[k["name"]])
+                  * rng.uniform(0.8, 1.1), 0.2, z=0.006, poly=int(rng.integers(5, 10)))
+
+    # Small obstacles on the road (labels 2..9), each its own instance id.
+    obstacles: list[Obstacle] = []
+    s0 = ego_s_range[0] + rng.uniform(6, 14)
+    inst = 0
+    while s0 < min(ego_s_range[1] + 60.0, length - 5):
+        kind = int(rng.integers(len(OBSTACLE_KINDS)))
+        spec = OBSTACLE_KINDS[kind]
+        size = np.array([rng.uniform(*r) for r in spec["size"]])
+        # Half of the obstacles in the ego lane, the rest anywhere on the road.
+        if rng.random() < 0.5:
+            lat = ego_lateral + rng.uniform(-1.2, 1.2)
+        else:
+            lat = rng.uniform(-half + 0.5, half - 0.5)
+        lat = float(np.clip(lat, -half + 0.4, half - 0.4))
+        (xy,), (h,) = route.at([s0], lat)
+        yaw = float(h + rng.uniform(-np.pi, np.pi))
+        road_col = bool(rng.random() < road_coloured_fraction)
+        rgb = road_rgb * rng.uniform(0.8, 1.25) if road_col else np.array(
+            _KIND_RGB[spec["name"]]) * rng.uniform(0.8, 1.15)
+        inst += 1
+        v, t = _obstacle_mesh(o3d, spec["name"], size, rng)
+        v, t = _place(v, t, (xy[0], xy[1], 0.0), yaw)
+        b.add(v, t, 2 + kind, rgb, texture=0.12, reflectivity=float(rng.uniform(0.15, 0.5)),
+              instance=inst)
+        obstacles.append(Obstacle(inst, kind, np.array([xy[0], xy[1], 0.0]), size, yaw,
+                                  tuple(float(c) for c in rgb), road_col, float(s0), lat))
+        s0 += rng.uniform(*obstacle_spacing)
+
+    # Surroundings (label 0): buildings, poles, parked cars, pedestrians.
+    edge = half + (side_w if curbs else 0.0)
+    base_z = curb_h if curbs else 0.0
+    for sgn in (-1, 1):
+        s_b = rng.uniform(0, 15)
+        while s_b < length:
+            L = rng.uniform(8, 25)
+            if rng.random() < 0.75:
+                lat = sgn * (edge + rng.uniform(2.0, 10.0) + 4.0)
+                (xy,), (h,) = route.at([s_b + L / 2], lat)
+                col = rng.uniform(0.35, 0.8) * np.array([1.0, rng.uniform(0.85, 1.0),
+                                                         rng.uniform(0.7, 1.0)])
+                v, t = _box((L, rng.uniform(6, 12), rng.uniform(4, 16)), (xy[0], xy[1], 0.0), h)
+                b.add(v, t, 0, col, texture=0.08, reflectivity=0.4)
+            s_b += L + rng.uniform(2, 12)
+        for s_p in np.arange(rng.uniform(0, 25), length, rng.uniform(20, 35)):  # poles
+            (xy,), _ = route.at([s_p], sgn * (edge + 0.6))
+            m = o3d.geometry.TriangleMesh.create_cylinder(0.08, 6.0, resolution=8)
+            v, t = _legacy_to_arrays(m)
+            v = v + [xy[0], xy[1], 3.0 + base_z]
+            b.add(v, t, 0, (0.45, 0.45, 0.45), texture=0.03, reflectivity=0.5)
+        for s_c in np.arange(rng.uniform(5, 40), length, rng.uniform(30, 70)):  # parked cars
+            if any(abs(o.s - s_c) < 6 for o in obstacles):
+                continue
+            lat = sgn * (half - 1.0) if rng.random() < 0.5 else sgn * (edge + 2.5)
+            z = 0.0 if abs(lat) < half else base_z
+            (xy,), (h,) = route.at([s_c], lat)
+            col = rng.uniform(0.1, 0.9, 3)
+            v1, t1 = _box((4.2, 1.75, 0.9), (xy[0], xy[1], z + 0.25), h)
+            v2, t2 = _box((2.2, 1.6, 0.55), (xy[0], xy[1], z + 1.15), h)
+            b.add(np.vstack([v1, v2]), np.vstack([t1, t2 + len(v1)]), 0, col, texture=0.04,
+                  reflectivity=0.3)
+        for s_q in np.arange(rng.uniform(5, 30), length, rng.uniform(25, 60)):  # pedestrians
+            (xy,), (h,) = route.at([s_q], sgn * (edge + rng.uniform(0.5, 2.0)))
+            v, t = _box((0.35, 0.5, 1.7), (xy[0], xy[1], base_z if curbs else 0.0), h)
+            b.add(v, t, 0, rng.uniform(0.1, 0.7, 3), texture=0.05, reflectivity=0.25)
+
+    el = np.radians(rng.uniform(30, 60))
+    az = rng.uniform(0, 2 * np.pi)
+    sun = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    noise = (_noise_tile(rng, 512, 4), _noise_tile(rng, 256, 8))
+    shadow, origin, cell = _shadow_map(b.scene, o3d, route, sun)
+    return World(scene=b.scene, table=b.table.arrays(), route=route, obstacles=obstacles,
+                 curbs=curbs, curb_height=curb_h, sun=sun, noise=noise,
+                 num_geometries=len(b.table.label), shadow=shadow, shadow_origin=origin,
+                 shadow_cell=cell)

@@ -1,0 +1,194 @@
+"""The synthetic world: VLP-16 geometry, labels, obstacles, determinism, atomic output."""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+import numpy as np
+import pytest
+
+from smallobs_lite._io import load_npy, read_uint16_png
+from smallobs_lite.data import VLP16_ELEVATIONS_DEG, elevation_deg, load_sequence
+from smallobs_lite.geometry import pixel_index, pose_from_odometry, project, se3_inverse, so3_log
+from smallobs_lite.synth import OBSTACLE_KINDS, generate, verify_manifest
+from smallobs_lite.synth.world import _obstacle_mesh
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth") / "tiny"
+    generate(out, preset="tiny", frames=4, progress=False)
+    return out / "test" / "syn_tiny"
+
+
+def test_vlp16_geometry(tiny):
+    pts = load_sequence(tiny)[1].points
+    ring = pts[:, 4].astype(int)
+    assert set(ring.tolist()) == set(range(16))
+    el = elevation_deg(pts)
+    for r in range(16):
+        e = el[ring == r]
+        assert np.abs(e - VLP16_ELEVATIONS_DEG[r]).max() < 0.05, f"ring {r}"
+    # Azimuth step: consecutive returns of one ring are 0.2 deg apart (or a multiple of it
+    # where returns were dropped); the spin is clockwise, so atan2(y, x) decreases.
+    az = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
+    steps = np.mod(-np.diff(az[ring == 0]), 360.0)
+    steps = steps[steps < 10]
+    assert np.median(steps) == pytest.approx(0.2, abs=1e-3)
+    multiples = steps / 0.2
+    assert np.abs(multiples - np.round(multiples)).max() < 0.01
+    rng = np.linalg.norm(pts[:, :3], axis=1)
+    assert rng.min() >= 0.9 and rng.max() <= 100.0
+    assert 15_000 < len(pts) < 28_800  # drop-outs and sky leave fewer than 16 x 1800
+    near = rng < 20
+    q = rng[near] / 0.002
+    assert np.abs(q - np.round(q)).max() < 0.05  # 2 mm range quantisation
+
+
+def test_range_noise_on_the_road(tiny):
+    seq = load_sequence(tiny)
+    f = seq[2]
+    lab = load_npy(tiny / "ground_truth" / "lidar_labels" / "0000000002.npy")
+    T = pose_from_odometry(load_npy(tiny / "ground_truth" / "poses" / "0000000002.npy"))
+    road = f.points[lab[:, 0] == 1, :3].astype(np.float64)
+    z = road @ T[:3, :3].T[:, 2] + T[2, 3]
+    assert len(road) > 2000
+    assert abs(np.median(z)) < 0.01  # the road is the plane z = 0
+    assert 0.001 < np.std(z) < 0.015  # sigma 1.2 cm along mostly grazing rays
+
+
+def test_labels_and_consistency_between_sensors(tiny):
+    seq = load_sequence(tiny)
+    f = seq[3]
+    assert f.image.shape == (720, 1280, 3) and set(np.unique(f.label)) <= set(range(10))
+    assert {0, 1} <= set(np.unique(f.label).tolist())
+    lab = load_npy(tiny / "ground_truth" / "lidar_labels" / "0000000003.npy")
+    assert lab.shape == (len(f.points), 2) and lab.dtype == np.uint16
+    assert set(np.unique(lab[:, 0]).tolist()) <= set(range(10))
+    # Points projected with the true extrinsics land on pixels of the same class.
+    pr = project(f.points, seq.calibration)
+    ij = pixel_index(pr.uv[pr.valid])
+    agree = np.mean(f.label[ij[:, 1], ij[:, 0]] == lab[pr.valid, 0])
+    assert agree > 0.97
+    inst = read_uint16_png(tiny / "ground_truth" / "instances" / "0000000003.png")
+    assert np.array_equal(inst > 0, f.label >= 2)
+
+
+def test_calibration_true_and_coarse(tiny):
+    c = load_sequence(tiny).calibration
+    assert (c.width, c.height) == (1280, 720) and 690 <= c.fx <= 710 and c.fx == c.fy
+    assert abs(c.cx - 640) < 10 and abs(c.cy - 360) < 10
+    err = c.T_cam_lidar_coarse @ se3_inverse(c.T_cam_lidar)
+    rot_deg = np.degrees(np.linalg.norm(so3_log(err[:3, :3])))
+    # err = [dR, dt] applied in the camera frame; its translation is the offset.
+    assert 0.5 <= rot_deg <= 2.0
+    lidar_in_cam = c.T_cam_lidar[:3, 3]
+    moved = err[:3, :3] @ lidar_in_cam + err[:3, 3] - lidar_in_cam
+    assert 0.0 < np.linalg.norm(err[:3, 3]) <= 0.10 + 1e-9 and np.linalg.norm(moved) < 0.2
+
+
+def test_odometry_is_noisy_but_close(tiny):
+    seq = load_sequence(tiny)
+    odo = [seq.read_pose(k) for k in seq.indices]
+    true = [pose_from_odometry(load_npy(tiny / "ground_truth" / "poses" / f"{k:010d}.npy"))
+            for k in seq.indices]
+    np.testing.assert_allclose(odo[0], np.eye(4), atol=1e-12)
+    for k in range(1, len(odo)):
+        d_odo = se3_inverse(odo[k - 1]) @ odo[k]
+        d_true = se3_inverse(true[k - 1]) @ true[k]
+        step = np.linalg.norm(d_true[:3, 3])
+        assert 0.45 <= step <= 1.05  # 5-10 m/s at 10 Hz
+        err = np.linalg.norm(d_odo[:3, 3] - d_true[:3, 3])
+        assert 1e-5 < err < 0.08
+
+
+def test_obstacle_kinds_and_sizes(tiny):
+    import smallobs_lite
+
+    o3d = smallobs_lite.import_open3d()
+    assert len(OBSTACLE_KINDS) >= 8
+    rng = np.random.default_rng(0)
+    for kind in OBSTACLE_KINDS:
+        for _ in range(5):
+            size = np.array([rng.uniform(*r) for r in kind["size"]])
+            assert 0.10 <= size.max() <= 0.50
+            v, t = _obstacle_mesh(o3d, kind["name"], size, rng)
+            np.testing.assert_allclose(v.max(0) - v.min(0), size, rtol=1e-6)
+            assert v[:, 2].min() == pytest.approx(0.0, abs=1e-9)
+    obstacles = json.loads((tiny / "ground_truth" / "obstacles.json").read_text())
+    assert obstacles and all(0.10 <= max(o["size"]) <= 0.50 for o in obstacles)
+    assert all(2 <= o["label"] <= 9 for o in obstacles)
+
+
+def test_same_seed_same_bytes_other_seed_differs(tmp_path):
+    a = generate(tmp_path / "a", preset="tiny", frames=2, seed=5, progress=False)[0]
+    b = generate(tmp_path / "b", preset="tiny", frames=2, seed=5, progress=False)[0]
+    c = generate(tmp_path / "c", preset="tiny", frames=2, seed=6, progress=False)[0]
+    ma = (tmp_path / "a" / "MANIFEST.sha256").read_text()
+    assert ma == (tmp_path / "b" / "MANIFEST.sha256").read_text()
+    assert ma != (tmp_path / "c" / "MANIFEST.sha256").read_text()
+    assert len(ma.splitlines()) == 1 + 2 * 7 + 2  # calib, 7 files per frame, 2 json
+    assert verify_manifest(tmp_path / "a") == []
+    (a / "velodyne" / "0000000001.npy").write_bytes(b"x")
+    assert verify_manifest(tmp_path / "a") == ["sha256 differs: test/syn_tiny/velodyne/"
+                                               "0000000001.npy"]
+    assert b.name == c.name
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="--preset: unknown preset 'huge'"):
+        generate(tmp_path / "x", preset="huge")
+    with pytest.raises(ValueError, match="--frames"):
+        generate(tmp_path / "x", preset="tiny", frames=-1)
+    with pytest.raises(ValueError, match="--seed"):
+        generate(tmp_path / "x", preset="tiny", seed=-3)
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "something").write_text("keep me")
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        generate(tmp_path / "full", preset="tiny", frames=1, progress=False)
+    assert (tmp_path / "full" / "something").read_text() == "keep me"
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ValueError, match="not a folder"):
+        generate(tmp_path / "file", preset="tiny")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        import os
+
+        if os.access(ro, os.W_OK):  # root ignores permissions: use a path under a file
+            target = tmp_path / "file" / "sub"
+            with pytest.raises((PermissionError, ValueError)):
+                generate(target, preset="tiny", frames=1, progress=False)
+        else:
+            with pytest.raises(PermissionError, match="not writable"):
+                generate(ro / "out", preset="tiny", frames=1, progress=False)
+    finally:
+        ro.chmod(0o700)
+
+
+def test_interrupted_run_leaves_nothing_half_written(tmp_path, monkeypatch):
+    generate_module = importlib.import_module("smallobs_lite.synth.generate")
+    real = generate_module._write_frame
+    calls = {"n": 0}
+
+    def failing(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(generate_module, "_write_frame", failing)
+    with pytest.raises(KeyboardInterrupt):
+        generate(tmp_path / "out", preset="tiny", frames=3, progress=False)
+    left = [p for p in (tmp_path / "out").rglob("*") if p.is_file()]
+    assert left == []
+    assert not any(p.name.startswith(".tmp") for p in (tmp_path / "out").rglob("*"))
+
+
+def test_overwrite_replaces_a_sequence(tmp_path):
+    generate(tmp_path / "o", preset="tiny", frames=1, progress=False)
+    generate(tmp_path / "o", preset="tiny", frames=2, progress=False, overwrite=True)
+    assert len(load_sequence(tmp_path / "o" / "test" / "syn_tiny")) == 2
+    assert not [p for p in (tmp_path / "o" / "test").iterdir() if p.name.startswith(".")]
