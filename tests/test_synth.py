@@ -192,3 +192,15 @@ def test_overwrite_replaces_a_sequence(tmp_path):
     generate(tmp_path / "o", preset="tiny", frames=2, progress=False, overwrite=True)
     assert len(load_sequence(tmp_path / "o" / "test" / "syn_tiny")) == 2
     assert not [p for p in (tmp_path / "o" / "test").iterdir() if p.name.startswith(".")]
+
+
+def test_course_data_generates_once_then_reuses(tmp_path, monkeypatch):
+    from smallobs_lite import datasets
+
+    monkeypatch.setenv("SMALLOBS_CACHE", str(tmp_path / "cache"))
+    root = datasets.course_data(preset="tiny", progress=False)
+    assert root == tmp_path / "cache" / "tiny-seed0"
+    stamp = (root / "MANIFEST.sha256").stat().st_mtime_ns
+    assert datasets.course_data(preset="tiny", progress=False) == root
+    assert (root / "MANIFEST.sha256").stat().st_mtime_ns == stamp
+    assert len(load_sequence(root / "test" / "syn_tiny")) == 3
