@@ -9,6 +9,7 @@ from .generate import (
     SequenceSpec,
     generate,
     generate_sequence,
+    lidar_only_scans,
     verify_manifest,
     write_manifest,
 )
@@ -17,6 +18,7 @@ from .world import OBSTACLE_KINDS, Obstacle, Route, World, build_world
 
 __all__ = [
     "GENERATOR_VERSION", "PRESETS", "SequenceSpec", "generate", "generate_sequence",
+    "lidar_only_scans",
     "verify_manifest", "write_manifest", "VLP16", "CameraImage", "LidarScan", "render_camera",
     "simulate_vlp16", "vlp16_directions", "OBSTACLE_KINDS", "Obstacle", "Route", "World",
     "build_world",

@@ -44,7 +44,7 @@ from .sensors import VLP16, render_camera, simulate_vlp16
 from .world import OBSTACLE_KINDS, build_world
 
 __all__ = ["SequenceSpec", "PRESETS", "generate", "generate_sequence", "write_manifest",
-           "verify_manifest", "GENERATOR_VERSION"]
+           "verify_manifest", "GENERATOR_VERSION", "lidar_only_scans"]
 
 GENERATOR_VERSION = "1"
 FRAME_DT = 0.1  # [s], one VLP-16 turn at 10 Hz
@@ -332,3 +332,40 @@ def verify_manifest(root) -> list[str]:
     problems += [f"sha256 differs: {rel}" for rel in sorted(set(want) & set(have))
                  if _sha256(have[rel]) != want[rel]]
     return problems
+
+
+def lidar_only_scans(seed: int = 1000, sequences: int = 6, frames: int = 30, stride: int = 2,
+                     progress: bool = False) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """VLP-16 scans with per-point labels from fresh synthetic scenes, without the camera.
+
+    LiDAR-only simulation costs a few milliseconds a scan, so a LiDAR classifier (the
+    Conv-1D baseline) can train on a few hundred scans without any image being rendered.
+    Use a seed no sample or course preset uses (the presets use 0 by default) so that
+    training scenes never coincide with evaluation scenes.
+
+    Returns
+    -------
+    scans : list of (N_i, 5) float32; labels : list of (N_i,) uint8 class labels.
+    """
+    scans, labels = [], []
+    it = range(sequences)
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, desc="LiDAR scenes", unit="scene")
+    for i in it:
+        rng = np.random.default_rng([seed, i])
+        n = frames * stride
+        s, lateral, _ = _trajectory(rng, n, 8.0)
+        world = build_world(rng, length=float(s[-1]) + 75.0, curbs=bool(i % 2 == 0),
+                            curvy=bool(i % 3 != 1), ego_s_range=(float(s[0]), float(s[-1])),
+                            ego_lateral=float(lateral[0]), shadows=False)
+        mount = rng.uniform(1.70, 1.85)
+        for k in range(0, n, stride):
+            (xy,), (heading,) = world.route.at([s[k]], lateral[k])
+            T = se3(_rot_zyx(heading, rng.normal(0, 0.004), rng.normal(0, 0.003)),
+                    [xy[0], xy[1], mount])
+            scan = simulate_vlp16(world, T, rng, VLP16())
+            scans.append(scan.points)
+            labels.append(scan.label)
+    return scans, labels

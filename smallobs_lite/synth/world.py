@@ -310,7 +310,7 @@ def _noise_tile(rng: np.random.Generator, size: int, smooth: int) -> np.ndarray:
 def build_world(rng: np.random.Generator, *, length: float, curbs: bool, curvy: bool,
                 ego_s_range: tuple[float, float], ego_lateral: float,
                 obstacle_spacing: tuple[float, float] = (7.0, 20.0),
-                road_coloured_fraction: float = 0.4) -> World:
+                road_coloured_fraction: float = 0.4, shadows: bool = True) -> World:
     """Build one sequence's scene.
 
     Parameters
@@ -324,6 +324,7 @@ def build_world(rng: np.random.Generator, *, length: float, curbs: bool, curvy: 
     ego_lateral : the vehicle's lateral offset (left +) [m].
     obstacle_spacing : distance between consecutive obstacles along the route [m].
     road_coloured_fraction : share of obstacles coloured close to the asphalt.
+    shadows : compute the ground shadow map (only the camera needs it).
     """
     o3d = import_open3d()
     b = _Builder(o3d)
@@ -464,7 +465,8 @@ def build_world(rng: np.random.Generator, *, length: float, curbs: bool, curvy: 
     az = rng.uniform(0, 2 * np.pi)
     sun = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     noise = (_noise_tile(rng, 512, 4), _noise_tile(rng, 256, 8))
-    shadow, origin, cell = _shadow_map(b.scene, o3d, route, sun)
+    shadow, origin, cell = _shadow_map(b.scene, o3d, route, sun) if shadows else (
+        None, (0.0, 0.0), 0.1)
     return World(scene=b.scene, table=b.table.arrays(), route=route, obstacles=obstacles,
                  curbs=curbs, curb_height=curb_h, sun=sun, noise=noise,
                  num_geometries=len(b.table.label), shadow=shadow, shadow_origin=origin,

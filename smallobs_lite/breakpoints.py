@@ -1,0 +1,646 @@
+"""Geometric LiDAR obstacle cues: breakpoints, road isolation and small-obstacle segments.
+
+The paper's first stage (§III-B, after Wijesoma et al. 2004). Each ring is read in
+increasing azimuth (right to left, seen from above). From two consecutive returns at
+ranges ``d_i, d_{i+1}`` the range of the next one, if all three lie on one straight
+surface, is
+
+    d_p = d_i d_{i+1} / (2 d_i cos(theta) - d_{i+1})
+
+(1/d along a straight line is a sinusoid in the azimuth). A *breakpoint* is a return whose
+measured range differs from the prediction by at least ``d_th``; its gradient sign is
+``G = sign(d_{i+2} - d_p)``: -1 where the surface suddenly comes closer, +1 where it falls
+back. An obstacle *segment* is a breakpoint with G < 0 followed by the next breakpoint with
+G > 0; it is a *small* obstacle when the azimuth spread between the two is below 2 deg.
+
+Choices this module makes where the paper is silent (each one stated in the docstrings):
+gaps left by dropped returns, duplicate azimuths, the 360-degree wrap, the "echo" a
+step leaves on the next prediction, and three ways to isolate the road.
+
+Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "predict_range",
+    "RingScan",
+    "ring_scan",
+    "detect_breakpoints",
+    "Segments",
+    "obstacle_segments",
+    "road_mask",
+    "ROAD_METHODS",
+    "ground_plane",
+    "breakpoints_loop",
+]
+
+ROAD_METHODS = ("auto", "curbs", "ground", "labels", "none")
+
+
+def predict_range(d_i, d_next, theta):
+    """The paper's straight-line prediction of the next range (eq. 1).
+
+    Parameters
+    ----------
+    d_i, d_next : array_like
+        Ranges of two consecutive returns of one ring [m].
+    theta : float or array_like
+        Azimuth step between consecutive returns [rad].
+
+    Returns
+    -------
+    ndarray of float64 [m]. Where ``2 d_i cos(theta) <= d_next`` the line through the two
+    returns never meets the next ray: the prediction is ``+inf`` (any real return is then
+    closer than predicted).
+
+    Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
+    """
+    d_i = np.asarray(d_i, dtype=np.float64)
+    d_next = np.asarray(d_next, dtype=np.float64)
+    denom = 2.0 * d_i * np.cos(theta) - d_next
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = d_i * d_next / denom
+    return np.where(denom > 0, out, np.inf)
+
+
+@dataclass
+class RingScan:
+    """A scan reordered ring by ring in increasing azimuth, with breakpoint flags.
+
+    Positions ``0..M-1`` index the sorted, de-duplicated valid points; ``index[k]`` is the
+    row of ``points`` at position k. Ring r occupies positions ``start[r]:end[r]``.
+    """
+
+    index: np.ndarray  # (M,) int64 rows of the input points
+    ring: np.ndarray  # (M,) int64
+    azimuth: np.ndarray  # (M,) float64 [rad] in [-pi, pi)
+    range: np.ndarray  # (M,) float64 [m]
+    G: np.ndarray  # (M,) int8 gradient sign of the breakpoints, 0 elsewhere
+    G_raw: np.ndarray  # (M,) int8 before echo suppression
+    evaluated: np.ndarray  # (M,) bool: a prediction was made for this return
+    prev: np.ndarray  # (M,) int64 position of the previous return in the ring (circular)
+    ring_ids: np.ndarray  # (R,) ring ids present
+    start: np.ndarray  # (R,) first position of each ring
+    end: np.ndarray  # (R,) one past the last position
+    theta: float  # azimuth step used [rad]
+    n_points: int  # rows of the input
+
+
+def _measured_step(ring: np.ndarray, az: np.ndarray) -> float:
+    # Every 4th step is plenty for a median of ~7k steps, and 8x cheaper than all of them.
+    d = np.diff(az[::4]) / 4.0
+    same = ring[4::4] == ring[:-4:4] if ring.size > 4 else np.zeros(0, bool)
+    d = d[: same.size][same]
+    d = d[(d > 1e-6) & (d < np.radians(1.0))]
+    if d.size == 0:
+        d = np.diff(az)[(ring[1:] == ring[:-1])]
+        d = d[(d > 1e-6) & (d < np.radians(1.0))]
+    if d.size == 0:
+        return float(np.radians(0.2))
+    k = d.size // 2
+    return float(np.partition(d, k)[k])
+
+
+def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
+              gap_factor: float = 1.5, suppress_echoes: bool = True) -> RingScan:
+    """Order a scan ring by ring and flag its breakpoints (vectorised, no per-point loop).
+
+    Parameters
+    ----------
+    points : (N, 5) array_like
+        x, y, z [m], intensity, ring. Any order; NaN/inf rows and zero-range returns are
+        ignored (they get G = 0).
+    d_th : float
+        Breakpoint threshold [m] (paper: 0.4).
+    theta_deg : float, optional
+        Azimuth step used in the prediction [deg]; default: the median step measured in
+        the scan (0.2 deg for a VLP-16 at 10 Hz).
+    gap_factor : float
+        Dropped returns leave gaps. A triplet is only evaluated when both of its angular
+        steps are at most ``gap_factor * theta``; a return right after a gap gets G = 0:
+        **a gap is not a surface step**, and nothing is known about the surface inside it.
+    suppress_echoes : bool
+        A step in range also throws off the *next* prediction, which straddles the step:
+        without suppression every edge is followed by a breakpoint of the opposite sign.
+        With it, a breakpoint whose previous return is a breakpoint of opposite sign and
+        lies on the same surface (range within ``d_th``) is cleared. The paper does not say
+        how it handled this; chapter 02 shows both.
+
+    Notes
+    -----
+    * Returns whose azimuth is within ``theta / 2`` of the previous one in the ring
+      (duplicates, e.g. dual returns) are dropped from the ring's sequence and get G = 0.
+    * Each ring is circular: the first returns are predicted from the last ones across
+      the 360-degree wrap.
+    * Rings with fewer than 3 returns get G = 0.
+    """
+    P = np.asarray(points)
+    if P.ndim != 2 or P.shape[1] != 5:
+        raise ValueError(f"points: expected shape (N, 5) x,y,z,intensity,ring, got {P.shape}")
+    if not d_th > 0:
+        raise ValueError(f"d_th: must be a positive distance [m], got {d_th}")
+    if theta_deg is not None and not 0 < theta_deg < 10:
+        raise ValueError(f"theta_deg: expected an azimuth step in (0, 10) deg, got {theta_deg}")
+    n = P.shape[0]
+    # float32 geometry: ranges to 100 m keep ~10 um resolution, and the trigonometry and
+    # sorting run on half the memory. The prediction itself is computed in float64.
+    xyz = np.asarray(P[:, :3], dtype=np.float32)
+    ring_all = np.asarray(P[:, 4], dtype=np.float32)
+    rng_all = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))
+    ok = np.isfinite(rng_all) & np.isfinite(ring_all) & (rng_all > 0)
+    idx = np.nonzero(ok)[0] if not ok.all() else np.arange(n)
+    ring = ring_all[idx].astype(np.int64)
+    az = np.arctan2(xyz[idx, 1], xyz[idx, 0]).astype(np.float64)
+    # Sort by (ring, azimuth) with one key: ring * 8 + azimuth + pi (the azimuth term is
+    # < 8). A stable sort by ring first, then a stable (run-aware) sort of the key, is
+    # linear time for scans in the sensor's firing order and ~15x faster than lexsort.
+    small_ids = ring.size == 0 or ring.max() < 32767
+    by_ring = np.argsort(ring.astype(np.int16) if small_ids else ring, kind="stable")
+    key = ring[by_ring] * 8.0 + (az[by_ring] + np.pi)
+    order = by_ring[np.argsort(key, kind="stable")]
+    idx, ring, az = idx[order], ring[order], az[order]
+    theta = np.radians(theta_deg) if theta_deg is not None else _measured_step(ring, az)
+    # Duplicates: same ring, azimuth within theta/2 of the previous return.
+    if idx.size > 1:
+        dup = np.empty(idx.size, dtype=bool)
+        dup[0] = False
+        np.logical_and(ring[1:] == ring[:-1], np.diff(az) < theta / 2, out=dup[1:])
+        if dup.any():
+            idx, ring, az = idx[~dup], ring[~dup], az[~dup]
+    d = rng_all[idx].astype(np.float64)
+    m = idx.size
+    change = np.nonzero(ring[1:] != ring[:-1])[0] + 1
+    start = np.concatenate([[0], change]).astype(np.int64) if m else np.zeros(0, np.int64)
+    end = np.append(start[1:], m).astype(np.int64)
+    ring_ids = ring[start]
+    length = end - start
+    # Circular neighbours inside each ring: the previous position, wrapping at ring starts.
+    prev1 = np.arange(-1, m - 1, dtype=np.int64)
+    prev1[start] = end - 1
+    prev2 = prev1[prev1]
+    two_pi = 2 * np.pi
+    g1 = az - az[prev1]
+    g1[g1 < 0] += two_pi
+    g2 = g1[prev1]
+    limit = gap_factor * theta
+    evaluated = np.repeat(length >= 3, length) & (g1 > 0) & (g1 <= limit) & (g2 > 0) & (
+        g2 <= limit)
+    # predict_range inlined: the hot path of the chapter's sliders.
+    d1, d2 = d[prev1], d[prev2]
+    denom = (2.0 * np.cos(theta)) * d2 - d1
+    finite = denom > 0
+    dev = np.full(m, -np.inf)
+    np.subtract(d, d2 * d1 / np.where(finite, denom, 1.0), out=dev, where=finite)
+    is_bp = evaluated & (np.abs(dev) >= d_th)
+    G_raw = np.where(is_bp, np.sign(dev), 0).astype(np.int8)
+    G = G_raw.copy()
+    if suppress_echoes and m:
+        echo = (G_raw != 0) & (G_raw[prev1] == -G_raw) & (np.abs(d - d[prev1]) < d_th)
+        G[echo] = 0
+    return RingScan(index=idx, ring=ring, azimuth=az, range=d, G=G, G_raw=G_raw,
+                    evaluated=evaluated, prev=prev1, ring_ids=ring_ids,
+                    start=start.astype(np.int64), end=end, theta=float(theta), n_points=n)
+
+
+def detect_breakpoints(points, d_th: float = 0.4, theta_deg: float | None = None,
+                       gap_factor: float = 1.5, suppress_echoes: bool = True) -> np.ndarray:
+    """Gradient sign G in {-1, 0, +1} of every point (0: not a breakpoint).
+
+    See :func:`ring_scan` for the parameters and the handling of gaps, duplicates, the
+    wrap and echoes.
+
+    Returns
+    -------
+    (N,) int8, aligned with ``points``.
+
+    Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
+    """
+    rs = ring_scan(points, d_th, theta_deg, gap_factor, suppress_echoes)
+    out = np.zeros(rs.n_points, dtype=np.int8)
+    out[rs.index] = rs.G
+    return out
+
+
+def breakpoints_loop(points, d_th: float = 0.4, theta_deg: float | None = None,
+                     gap_factor: float = 1.5, suppress_echoes: bool = True) -> np.ndarray:
+    """The same rule as :func:`detect_breakpoints`, one point at a time in plain Python.
+
+    A readable reference and the benchmark's baseline: ordering, duplicates, gaps, the
+    wrap, the prediction and the echo rule are all written out per point. Geometry is
+    rounded to float32 first, as the vectorised code does, so both give identical flags.
+    """
+    import math
+
+    P = np.asarray(points)
+    xyz = np.asarray(P[:, :3], dtype=np.float32)
+    rng32 = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))  # the same float32 ranges
+    az32 = np.arctan2(xyz[:, 1], xyz[:, 0])
+    rings: dict[int, list] = {}
+    for i in range(P.shape[0]):
+        r, ring = float(rng32[i]), float(P[i, 4])
+        if not (math.isfinite(r) and math.isfinite(ring)) or r <= 0:
+            continue
+        rings.setdefault(int(ring), []).append((float(az32[i]), r, i))
+    if theta_deg is not None:
+        theta = math.radians(theta_deg)
+    else:  # median step over every 4th return, as the vectorised code measures it
+        seq = [(ring, a) for ring in sorted(rings) for a, _, _ in sorted(rings[ring])]
+        steps = []
+        for k in range(4, len(seq), 4):
+            if seq[k][0] == seq[k - 4][0]:
+                st = (seq[k][1] - seq[k - 4][1]) / 4.0
+                if 1e-6 < st < math.radians(1.0):
+                    steps.append(st)
+        theta = sorted(steps)[len(steps) // 2] if steps else math.radians(0.2)
+    two_cos = 2.0 * math.cos(theta)
+    out = np.zeros(P.shape[0], dtype=np.int8)
+    for ring in sorted(rings):
+        pts = []
+        for a, r, i in sorted(rings[ring]):
+            if pts and a - pts[-1][0] < theta / 2:  # duplicate azimuth: dropped, G = 0
+                continue
+            pts.append((a, r, i))
+        L = len(pts)
+        if L < 3:
+            continue
+        raw = [0] * L
+        for k in range(L):
+            p1, p2 = (k - 1) % L, (k - 2) % L
+            g1 = (pts[k][0] - pts[p1][0]) % (2 * math.pi)
+            g2 = (pts[p1][0] - pts[p2][0]) % (2 * math.pi)
+            if not (0 < g1 <= gap_factor * theta and 0 < g2 <= gap_factor * theta):
+                continue
+            denom = two_cos * pts[p2][1] - pts[p1][1]
+            dev = pts[k][1] - pts[p2][1] * pts[p1][1] / denom if denom > 0 else -math.inf
+            if abs(dev) >= d_th:
+                raw[k] = 1 if dev > 0 else -1
+        for k in range(L):
+            g = raw[k]
+            p1 = (k - 1) % L
+            if suppress_echoes and g and raw[p1] == -g and abs(pts[k][1] - pts[p1][1]) < d_th:
+                g = 0
+            out[pts[k][2]] = g
+    return out
+
+
+# ----------------------------------------------------------------------------- road
+
+
+def _pairs(rs: RingScan, use: np.ndarray):
+    """Consecutive breakpoints (A, B) of each ring among positions where ``use``, circular.
+
+    Returns positions A, B (int64) and the azimuth spread from A to B [rad].
+    """
+    bp = np.nonzero((rs.G != 0) & use)[0]
+    if bp.size == 0:
+        e = np.zeros(0, np.int64)
+        return e, e, np.zeros(0)
+    r = rs.ring[bp]
+    nxt = np.append(bp[1:], -1)
+    last_of_ring = np.append(r[1:] != r[:-1], True)
+    # The last breakpoint of a ring pairs with the ring's first one (360-degree wrap).
+    first_idx = np.nonzero(np.insert(r[1:] != r[:-1], 0, True))[0]
+    ring_first = np.repeat(bp[first_idx], np.diff(np.append(first_idx, bp.size)))
+    B = np.where(last_of_ring, ring_first, nxt)
+    A = bp
+    spread = np.mod(rs.azimuth[B] - rs.azimuth[A], 2 * np.pi)
+    return A, B, spread
+
+
+def _small_segment_positions(rs: RingScan, use: np.ndarray, max_span: float):
+    A, B, spread = _pairs(rs, use)
+    keep = (rs.G[A] < 0) & (rs.G[B] > 0) & (spread < max_span) & (A != B)
+    return A[keep], B[keep], spread[keep]
+
+
+def _interval_mask(rs: RingScan, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Positions from A (inclusive) to B (exclusive) within each ring, wrap-aware."""
+    m = rs.index.size
+    diff = np.zeros(m + 1, dtype=np.int64)
+    wrap = B < A
+    # Non-wrapping: [A, B). Wrapping: [A, ring end) and [ring start, B).
+    np.add.at(diff, A[~wrap], 1)
+    np.add.at(diff, B[~wrap], -1)
+    if wrap.any():
+        r = np.searchsorted(rs.ring_ids, rs.ring[A[wrap]])
+        np.add.at(diff, A[wrap], 1)
+        np.add.at(diff, rs.end[r], -1)
+        np.add.at(diff, rs.start[r], 1)
+        np.add.at(diff, B[wrap], -1)
+    return np.cumsum(diff[:-1]) > 0
+
+
+def _curb_bounds(rs: RingScan, points: np.ndarray, plane: np.ndarray | None,
+                 max_span: float, max_azimuth: float, curb_height=(0.04, 0.30)):
+    """Per ring, the azimuth interval of the road ahead bounded by curb breakpoints.
+
+    Going left from straight ahead (increasing azimuth) the curb is the first breakpoint
+    with G = -1 (the sidewalk comes closer) that does not open a small segment and whose
+    return lies at curb height above the ground plane; going right it is the first G = +1
+    (back down from the sidewalk, in azimuth order) that does not close a small segment and
+    whose previous return is at curb height. Returns (R,) left and right bounds [rad] and
+    whether both were found.
+    """
+    every = np.ones(rs.index.size, bool)
+    A, B, _ = _small_segment_positions(rs, every, max_span)
+    in_small = np.zeros(rs.index.size, bool)
+    in_small[A] = True
+    in_small[B] = True
+    R = rs.ring_ids.size
+    left = np.full(R, max_azimuth)
+    right = np.full(R, -max_azimuth)
+    found = np.zeros(R, bool)
+    if plane is None:
+        return left, right, found
+    xyz = np.asarray(np.asarray(points)[rs.index, :3], dtype=np.float64)
+    h = xyz @ plane[:3] + plane[3]
+    at_curb = (h >= curb_height[0]) & (h <= curb_height[1])
+    az, G = rs.azimuth, rs.G
+    for r in range(R):  # 16 rings: a loop over rings, not points
+        s, e = rs.start[r], rs.end[r]
+        a, g, small, c = az[s:e], G[s:e], in_small[s:e], at_curb[s:e]
+        c_prev = c[(np.arange(e - s) - 1) % max(e - s, 1)]
+        lc = np.nonzero((g < 0) & ~small & c & (a > 0) & (a < max_azimuth))[0]
+        rc = np.nonzero((g > 0) & ~small & c_prev & (a < 0) & (a > -max_azimuth))[0]
+        if lc.size:
+            left[r] = a[lc].min()
+        if rc.size:
+            right[r] = a[rc].max()
+        found[r] = bool(lc.size and rc.size)
+    return left, right, found
+
+
+def ground_plane(points, distance: float = 0.08, radius: float = 40.0,
+                 iterations: int = 200) -> np.ndarray | None:
+    """RANSAC ground plane ``(a, b, c, d)``, unit normal pointing up, of the low points
+    within ``radius`` metres (Open3D ``segment_plane``, seeded: deterministic).
+
+    Returns None when fewer than 50 candidate points exist. Height above the ground of a
+    point p is ``p @ (a, b, c) + d``.
+    """
+    from .environment import import_open3d
+
+    xyz = np.asarray(np.asarray(points)[:, :3], dtype=np.float64)
+    fin = np.all(np.isfinite(xyz), axis=1)
+    near = fin & (np.hypot(xyz[:, 0], xyz[:, 1]) < radius) & (xyz[:, 2] < 0)
+    if near.sum() < 50:
+        return None
+    o3d = import_open3d()
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz[near]))
+    o3d.utility.random.seed(0)
+    plane, _ = pc.segment_plane(distance_threshold=distance, ransac_n=3,
+                                num_iterations=iterations)
+    plane = np.asarray(plane, dtype=np.float64)
+    plane /= np.linalg.norm(plane[:3])
+    return -plane if plane[2] < 0 else plane
+
+
+def _ground_mask(points: np.ndarray, rs: RingScan, max_span: float, max_azimuth: float,
+                 distance: float = 0.08, plane: np.ndarray | None = None):
+    """LiDAR-only road estimate for roads without curbs: ground plane + dark asphalt.
+
+    A RANSAC plane (Open3D ``segment_plane``) fitted to the low points within ``radius``
+    gives the ground; its returns split by intensity (Otsu's threshold: asphalt reflects
+    less than soil, grass or paint-free kerbs). Per ring the road is the run of asphalt
+    around the forward direction, allowed to be interrupted by runs shorter than
+    ``max_span`` (obstacles, lane markings, stains). Returns per-position road flags.
+    """
+    xyz = np.asarray(points[rs.index, :3], dtype=np.float64)
+    intensity = np.asarray(points[rs.index, 3], dtype=np.float64)
+    on_road = np.zeros(rs.index.size, bool)
+    if plane is None:
+        plane = ground_plane(points, distance)
+    if plane is None:
+        return on_road
+    height = xyz @ plane[:3] + plane[3]
+    ground = np.abs(height) < distance
+    if ground.sum() < 50:
+        return on_road
+    th = _otsu(intensity[ground])
+    asphalt = ground & (intensity <= th)
+    az = rs.azimuth
+    for r in range(rs.ring_ids.size):
+        s, e = rs.start[r], rs.end[r]
+        a_r, ok = az[s:e], asphalt[s:e]
+        fwd = np.abs(a_r) < max_azimuth
+        if not ok[fwd].any():
+            continue
+        centre = int(np.argmin(np.abs(a_r)))
+        lo = hi = centre
+        # Walk outwards from straight ahead; stop at a non-asphalt run wider than max_span.
+        for direction in (1, -1):
+            k = centre
+            run_start = None
+            while 0 <= k + direction < e - s and abs(a_r[k + direction]) < max_azimuth:
+                k += direction
+                if ok[k]:
+                    run_start = None
+                    if direction > 0:
+                        hi = k
+                    else:
+                        lo = k
+                elif run_start is None:
+                    run_start = a_r[k]
+                elif abs(a_r[k] - run_start) > max_span:
+                    break
+        on_road[s + lo:s + hi + 1] = True
+    return on_road
+
+
+def _otsu(values: np.ndarray, bins: int = 64) -> float:
+    hist, edges = np.histogram(values, bins=bins)
+    centres = (edges[:-1] + edges[1:]) / 2
+    w0 = np.cumsum(hist)
+    w1 = w0[-1] - w0
+    m0 = np.cumsum(hist * centres)
+    mu0 = m0 / np.maximum(w0, 1)
+    mu1 = (m0[-1] - m0) / np.maximum(w1, 1)
+    between = w0 * w1 * (mu0 - mu1) ** 2
+    return float(centres[int(np.argmax(between))])
+
+
+def road_mask(points, rs: RingScan | None = None, road="auto", max_span_deg: float = 2.0,
+              max_azimuth_deg: float = 90.0, label: np.ndarray | None = None, calib=None,
+              plane: np.ndarray | None = None, **scan_kw) -> np.ndarray:
+    """Which points lie on the road ahead, by one of :data:`ROAD_METHODS`.
+
+    Parameters
+    ----------
+    points : (N, 5) array_like.
+    rs : a :func:`ring_scan` of ``points`` (computed when omitted).
+    plane : a :func:`ground_plane` of ``points`` (fitted when needed and omitted).
+    road : str or (N,) bool array
+        * ``"curbs"`` — ring by ring between the curb breakpoints left and right of the
+          forward direction (the paper, where curbs exist); within +-``max_azimuth_deg``
+          when a curb is not found. A curb breakpoint must sit at curb height (4-30 cm)
+          above the ground plane, so that cars and poles are not taken for curbs.
+        * ``"ground"`` — LiDAR-only for roads without curbs: RANSAC ground plane and dark
+          asphalt returns (see ``_ground_mask``); uses no labels.
+        * ``"auto"`` (default) — ``"ground"``, narrowed to the curbs on rings where both
+          curbs are found.
+        * ``"labels"`` — ORACLE, an upper bound for teaching only: points whose pixel in
+          the ground-truth label image is road or obstacle (needs ``label`` and
+          ``calib``). This is the leak of the authors' scripts; never use it for reported
+          test figures.
+        * ``"none"`` — every point counts.
+        * an (N,) bool array — your own road mask.
+
+    Returns
+    -------
+    (N,) bool.
+    """
+    P = np.asarray(points)
+    if rs is None:
+        rs = ring_scan(P, **scan_kw)
+    n = rs.n_points
+    if isinstance(road, np.ndarray):
+        if road.shape != (n,) or road.dtype != bool:
+            raise ValueError(f"road: a mask must be a bool array of shape ({n},), got "
+                             f"{road.dtype} {road.shape}")
+        return road.copy()
+    if road not in ROAD_METHODS:
+        raise ValueError(f"road: expected one of {ROAD_METHODS} or a bool mask, got {road!r}")
+    out = np.zeros(n, dtype=bool)
+    if road == "none":
+        out[:] = True
+        return out
+    if road == "labels":
+        if label is None or calib is None:
+            raise ValueError("road='labels' (oracle) needs the ground-truth label image and "
+                             "calib")
+        from .geometry import pixel_index, project
+
+        pr = project(P, calib)
+        ij = pixel_index(pr.uv[pr.valid])
+        lab = np.asarray(label)
+        out[np.nonzero(pr.valid)[0]] = lab[ij[:, 1], ij[:, 0]] >= 1
+        return out
+    if rs.index.size == 0:
+        return out
+    max_span = np.radians(max_span_deg)
+    max_az = np.radians(max_azimuth_deg)
+    if plane is None:
+        plane = ground_plane(P)
+    left, right, found = _curb_bounds(rs, P, plane, max_span, max_az)
+    r_of = np.searchsorted(rs.ring_ids, rs.ring)
+    between_curbs = (rs.azimuth >= right[r_of]) & (rs.azimuth <= left[r_of])
+    if road == "curbs":
+        pos_road = between_curbs
+    else:
+        pos_road = _ground_mask(P, rs, max_span, max_az, plane=plane)
+        if road == "auto":  # curbs, where found, narrow the ground estimate further
+            pos_road &= between_curbs | ~found[r_of]
+    out[rs.index] = pos_road
+    return out
+
+
+# ----------------------------------------------------------------------------- segments
+
+
+@dataclass
+class Segments:
+    """Small-obstacle segments of one scan.
+
+    Attributes
+    ----------
+    ring, first, last : (S,) int64
+        Ring id and the rows of ``points`` of the segment's first point (breakpoint A)
+        and last point (the return before breakpoint B).
+    span_deg : (S,) float64
+        Azimuth spread between breakpoints A and B [deg].
+    mean_range : (S,) float64 [m]; n_points : (S,) int64.
+    mask : (N,) bool
+        Points inside kept segments (the obstacle points).
+    G : (N,) int8
+        Breakpoint signs of every point.
+    road : (N,) bool
+        The road estimate used.
+    """
+
+    ring: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    span_deg: np.ndarray
+    mean_range: np.ndarray
+    n_points: np.ndarray
+    mask: np.ndarray
+    G: np.ndarray
+    road: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.ring.size)
+
+
+def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: float = 2.0,
+                      theta_deg: float | None = None, label: np.ndarray | None = None,
+                      calib=None, gap_factor: float = 1.5, suppress_echoes: bool = True,
+                      max_range: float = 60.0, max_height: float | None = 0.6,
+                      rs: RingScan | None = None, road_flags: np.ndarray | None = None,
+                      plane: np.ndarray | None = None) -> Segments:
+    """Small-obstacle segments: G(A) < 0 then G(B) > 0 on the road, spread < max_span_deg.
+
+    Parameters
+    ----------
+    points : (N, 5) array_like.
+    road : see :func:`road_mask` (default ``"auto"``; ``"labels"`` is an oracle).
+    d_th : breakpoint threshold [m]; max_span_deg : the paper's 2 deg rule.
+    theta_deg, gap_factor, suppress_echoes : see :func:`ring_scan`.
+    label, calib : only for ``road="labels"``.
+    max_range : segments farther than this [m] are dropped (the course evaluates obstacles
+        up to 60 m; beyond, the near-horizontal rings graze distant walls and poles).
+        Breakpoints above the sensor's horizon (elevation >= 0) never count: those rays
+        cannot reach a level road.
+    max_height : a *small* obstacle stands at most this high [m]: breakpoints higher above
+        the RANSAC ground plane (parked cars, walls, the upper part of poles) do not count.
+        None disables the gate (the paper relies on road isolation alone).
+    plane : a precomputed :func:`ground_plane`.
+    rs, road_flags : a precomputed ring scan and road mask (the sliders reuse them).
+
+    Returns
+    -------
+    Segments. An empty scan, a scan without breakpoints or without road gives zero
+    segments and an all-False mask.
+
+    Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
+    """
+    if not max_span_deg > 0:
+        raise ValueError(f"max_span_deg: must be positive, got {max_span_deg}")
+    P = np.asarray(points)
+    if rs is None:
+        rs = ring_scan(P, d_th, theta_deg, gap_factor, suppress_echoes)
+    needs_plane = max_height is not None or (isinstance(road, str) and road in ("auto",
+                                                                               "ground"))
+    if plane is None and needs_plane and road_flags is None or (
+            plane is None and max_height is not None):
+        plane = ground_plane(P)
+    on_road = road_flags if road_flags is not None else road_mask(
+        P, rs, road, max_span_deg, label=label, calib=calib, plane=plane)
+    z = np.asarray(P[rs.index, 2], dtype=np.float64)
+    use = on_road[rs.index] & (z < 0) & (rs.range <= max_range)
+    if max_height is not None and plane is not None:
+        P3 = np.asarray(P[rs.index, :3], dtype=np.float64)
+        use &= (P3 @ plane[:3] + plane[3]) <= max_height
+    A, B, spread = _small_segment_positions(rs, use, np.radians(max_span_deg))
+    G = np.zeros(rs.n_points, np.int8)
+    G[rs.index] = rs.G
+    mask_pos = _interval_mask(rs, A, B) if A.size else np.zeros(rs.index.size, bool)
+    mask = np.zeros(rs.n_points, bool)
+    mask[rs.index] = mask_pos
+    # Per-segment statistics from prefix sums over positions (wrap-aware lengths).
+    L_ring = (rs.end - rs.start)[np.searchsorted(rs.ring_ids, rs.ring[A])] if A.size else A
+    count = np.mod(B - A, np.maximum(L_ring, 1)) if A.size else A
+    ring_start = rs.start[np.searchsorted(rs.ring_ids, rs.ring[A])] if A.size else A
+    last_pos = np.where(B == ring_start, B + L_ring - 1, B - 1) if A.size else A
+    csum = np.concatenate([[0.0], np.cumsum(rs.range)])
+    total = np.where(B > A, csum[B] - csum[A],
+                     (csum[ring_start + L_ring] - csum[A]) + (csum[B] - csum[ring_start])
+                     ) if A.size else np.zeros(0)
+    mean_range = total / np.maximum(count, 1) if A.size else np.zeros(0)
+    return Segments(ring=rs.ring[A], first=rs.index[A], last=rs.index[last_pos],
+                    span_deg=np.degrees(spread), mean_range=mean_range,
+                    n_points=count.astype(np.int64), mask=mask, G=G, road=on_road)

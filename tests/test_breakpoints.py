@@ -1,0 +1,222 @@
+"""Breakpoints, segments, road isolation and the loop reference (issue: LiDAR cues)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smallobs_lite.breakpoints import (
+    breakpoints_loop,
+    detect_breakpoints,
+    obstacle_segments,
+    predict_range,
+    ring_scan,
+    road_mask,
+)
+from smallobs_lite.data import VLP16_ELEVATIONS_DEG
+
+STEP = np.radians(0.2)
+
+
+def ring_on_wall(alpha_deg, dist=10.0, n=600, ring=3, az0=-60.0, noise=0.0, seed=0):
+    """One ring's returns on a straight vertical wall at perpendicular distance ``dist``
+    whose normal points at azimuth ``alpha_deg`` (the wall may be seen obliquely)."""
+    rng = np.random.default_rng(seed)
+    az = np.radians(az0) + STEP * np.arange(n)
+    a = np.radians(alpha_deg)
+    cosd = np.cos(az - a)
+    keep = cosd > 0.2  # rays that meet the wall at a reasonable angle
+    r = dist / cosd[keep] + rng.normal(0, noise, keep.sum())
+    el = np.radians(VLP16_ELEVATIONS_DEG[ring])
+    pts = np.zeros((keep.sum(), 5), np.float32)
+    pts[:, 0] = r * np.cos(az[keep])
+    pts[:, 1] = r * np.sin(az[keep])
+    pts[:, 2] = np.tan(el) * r  # on the wall, at this ring's elevation
+    pts[:, 4] = ring
+    return pts
+
+
+def ground_ring(ring=2, height=1.75, n=1800, box=None, noise=0.0, seed=0):
+    """A full 360-degree ring on flat ground, optionally crossing a box on the ground.
+
+    box = (x_near, half_width, box_height): a box whose front face is at x = x_near,
+    spanning |y| < half_width.
+    """
+    rng = np.random.default_rng(seed)
+    el = np.radians(VLP16_ELEVATIONS_DEG[ring])
+    az = -np.pi + STEP * np.arange(n)
+    d_ground = height / np.sin(-el)
+    horiz = np.full(n, d_ground * np.cos(el))
+    z = np.full(n, -height)
+    if box is not None:
+        x0, hw, bh = box
+        # Horizontal distance to the front face along this azimuth.
+        with np.errstate(divide="ignore"):
+            t_face = x0 / np.cos(az)
+        y_face = t_face * np.sin(az)
+        z_face = -t_face * np.tan(-el)
+        hit = (np.cos(az) > 0) & (np.abs(y_face) < hw) & (t_face < horiz) & (
+            z_face <= -height + bh)
+        horiz = np.where(hit, t_face, horiz)
+        z = np.where(hit, z_face, z)
+    r3 = np.hypot(horiz, z) + rng.normal(0, noise, n)
+    scale = r3 / np.hypot(horiz, z)
+    pts = np.zeros((n, 5), np.float32)
+    pts[:, 0] = horiz * np.cos(az) * scale
+    pts[:, 1] = horiz * np.sin(az) * scale
+    pts[:, 2] = z * scale
+    pts[:, 4] = ring
+    return pts
+
+
+def test_predict_range_is_exact_on_a_line():
+    # Three returns on the line x = 5 at azimuths 0, t, 2t.
+    t = np.radians(0.2)
+    d = 5 / np.cos(np.array([0, t, 2 * t]))
+    assert predict_range(d[0], d[1], t) == pytest.approx(d[2], rel=1e-12)
+    # Swapping d_i and d_{i+1} (the authors' scripts) predicts the wrong thing.
+    d_wall = 5 / np.cos(np.radians([30.0, 30.2, 30.4]))
+    good = predict_range(d_wall[0], d_wall[1], t)
+    swapped = predict_range(d_wall[1], d_wall[0], t)
+    assert abs(good - d_wall[2]) < 1e-9 < abs(swapped - d_wall[2])
+    assert np.isinf(predict_range(1.0, 2.5, t))  # the line never meets the next ray
+
+
+@pytest.mark.parametrize("alpha", [0.0, 20.0, 45.0, 70.0, -35.0])
+def test_no_breakpoints_on_a_straight_wall(alpha):
+    pts = ring_on_wall(alpha, noise=0.01)
+    assert len(pts) > 100
+    G = detect_breakpoints(pts)
+    # Only the two ends of the (non-circular) wall may look like steps across the wrap.
+    inner = np.ones(len(pts), bool)
+    order = np.argsort(np.arctan2(pts[:, 1], pts[:, 0]))
+    inner[order[:2]] = inner[order[-2:]] = False
+    assert not G[inner].any()
+
+
+def test_no_breakpoints_on_a_plane():
+    for ring in range(8):
+        pts = ground_ring(ring=ring, noise=0.012)
+        assert not detect_breakpoints(pts).any(), f"ring {ring}"
+
+
+def test_box_on_a_plane_has_the_right_signs():
+    ring = 3  # -9 deg: reaches the ground at 11.05 m
+    pts = ground_ring(ring=ring, box=(10.0, 0.15, 0.25), noise=0.005)
+    G = detect_breakpoints(pts)
+    az = np.arctan2(pts[:, 1], pts[:, 0])
+    order = np.argsort(az)
+    g = G[order]
+    nz = np.nonzero(g)[0]
+    assert g[nz].tolist() == [-1, 1]  # closer at the first box return, back at the ground
+    srt = pts[order]
+    on_box = (srt[:, 0] > 0) & (srt[:, 0] < 10.5) & (np.abs(srt[:, 1]) < 1.0)
+    first_box = np.nonzero(on_box)[0][0]
+    last_box = np.nonzero(on_box)[0][-1]
+    assert nz[0] == first_box and nz[1] == last_box + 1
+    seg = obstacle_segments(pts, road="none", max_height=None)
+    assert len(seg) == 1 and seg.mask.sum() == on_box.sum()
+    assert seg.span_deg[0] == pytest.approx(np.degrees(2 * 0.15 / 10.0), abs=0.3)
+    assert seg.mean_range[0] == pytest.approx(np.linalg.norm(srt[on_box, :3], axis=1).mean())
+    # Without echo suppression every edge is followed by one of the opposite sign.
+    raw = detect_breakpoints(pts, suppress_echoes=False)[order]
+    assert np.count_nonzero(raw) == 4
+    # The 2-degree rule: a wide box (a car) is not a small obstacle.
+    wide = ground_ring(ring=ring, box=(10.0, 1.0, 0.25), noise=0.005)
+    assert len(obstacle_segments(wide, road="none", max_height=None)) == 0
+    assert len(obstacle_segments(wide, road="none", max_height=None, max_span_deg=20)) == 1
+
+
+def test_dropped_return_gap_is_not_a_step():
+    pts = ground_ring(ring=3, noise=0.005)
+    # Drop 10 consecutive returns: the gap is not a step, and the return after it and
+    # the next one are not evaluated (G = 0), as documented.
+    keep = np.ones(len(pts), bool)
+    keep[900:910] = False
+    gap = pts[keep]
+    rs = ring_scan(gap)
+    assert not rs.G.any()
+    after = np.nonzero(np.diff(rs.azimuth) > 3 * rs.theta)[0] + 1
+    assert after.size == 1
+    assert not rs.evaluated[after[0]] and not rs.evaluated[after[0] + 1]
+    assert rs.evaluated[after[0] + 2]
+    # A step hidden in a gap is not reported either.
+    stepped = gap.copy()
+    far = np.arange(len(stepped)) >= 900
+    stepped[far, :3] *= 1.2
+    G = detect_breakpoints(stepped)
+    assert not G[900:902].any()
+
+
+def test_wrap_duplicates_small_rings_and_order():
+    pts = ground_ring(ring=2, box=(8.0, 0.12, 0.2), noise=0.005)
+    shuffled = pts[np.random.default_rng(1).permutation(len(pts))]
+    G1 = detect_breakpoints(pts)
+    G2 = detect_breakpoints(shuffled)
+    # Unsorted input gives the same flags, point for point.
+    back = np.zeros_like(G2)
+    key = {tuple(p): g for p, g in zip(map(tuple, shuffled), G2, strict=True)}
+    back = np.array([key[tuple(p)] for p in pts], dtype=np.int8)
+    assert np.array_equal(G1, back)
+    # The wrap: a box straddling azimuth 180 deg (behind) is found like any other.
+    behind = pts.copy()
+    behind[:, :2] *= -1
+    assert np.count_nonzero(detect_breakpoints(behind)) == 2
+    # Duplicates get G = 0 and do not create breakpoints.
+    dup = np.vstack([pts, pts[100:110]])
+    Gd = detect_breakpoints(dup)
+    assert not Gd[len(pts):].any() and np.array_equal(Gd[:len(pts)] != 0, G1 != 0)
+    # A ring with fewer than three returns.
+    two = pts[:2].copy()
+    two[:, 4] = 9
+    assert not detect_breakpoints(np.vstack([pts, two]))[-2:].any()
+
+
+def test_bad_and_empty_inputs():
+    empty = np.zeros((0, 5), np.float32)
+    assert detect_breakpoints(empty).shape == (0,)
+    seg = obstacle_segments(empty, road="none")
+    assert len(seg) == 0 and seg.mask.shape == (0,)
+    pts = ground_ring(ring=3, box=(10.0, 0.15, 0.25))
+    pts[5, 0] = np.nan
+    pts[7, :3] = 0.0
+    G = detect_breakpoints(pts)
+    assert G[5] == 0 and G[7] == 0 and np.count_nonzero(G) == 2
+    one_ring = ground_ring(ring=0)
+    assert len(obstacle_segments(one_ring, road="none")) == 0
+    with pytest.raises(ValueError, match="shape"):
+        detect_breakpoints(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="d_th"):
+        detect_breakpoints(pts, d_th=0)
+    with pytest.raises(ValueError, match="road"):
+        obstacle_segments(pts, road="sidewalk")
+    with pytest.raises(ValueError, match="oracle"):
+        road_mask(pts, road="labels")
+    with pytest.raises(ValueError, match="bool array"):
+        road_mask(pts, road=np.ones(3, bool))
+
+
+def test_loop_reference_agrees_on_synthetic_scans():
+    from smallobs_lite.datasets import sample_sequence
+
+    seq = sample_sequence("test", 1)
+    for k in seq.indices[:4]:
+        pts = seq.read_points(k)
+        for kw in ({}, {"suppress_echoes": False}, {"d_th": 0.2, "theta_deg": 0.25}):
+            assert np.array_equal(detect_breakpoints(pts, **kw), breakpoints_loop(pts, **kw))
+
+
+def test_geometric_detector_on_sample_test_split():
+    """The label-free detector finds obstacles on the sample test split, with the oracle
+    road as its upper bound (numbers asserted loosely: they document, not tune)."""
+    from smallobs_lite.data import load_split
+    from smallobs_lite.datasets import samples_root
+    from smallobs_lite.lidar_eval import evaluate_lidar
+
+    res = evaluate_lidar(load_split(samples_root(), "test")[:1], {
+        "geometric": lambda p, f, s: obstacle_segments(p).mask,
+        "oracle": lambda p, f, s: obstacle_segments(p, road="labels", label=f.label,
+                                                    calib=s.calibration).mask,
+    })
+    assert res["geometric"]["precision"] > 0.5 and res["geometric"]["tp"] > 10
+    assert res["oracle"]["precision"] >= res["geometric"]["precision"] - 1e-9
