@@ -4,6 +4,12 @@ Chapters (``notebooks/``) and the modules that hold their helpers:
 
 * 00 setup check ............ :mod:`smallobs_lite.environment`, :mod:`smallobs_lite.data`,
   :mod:`smallobs_lite.geometry`
+* 01 tour of the data ....... :mod:`smallobs_lite.synth`, :mod:`smallobs_lite.plotting`,
+  :mod:`smallobs_lite.datasets`
+* 02 breakpoint geometry .... :mod:`smallobs_lite.breakpoints`,
+  :mod:`smallobs_lite.lidar_baselines`, :mod:`smallobs_lite.lidar_eval`,
+  :mod:`smallobs_lite.widgets`
+* 03 confidence maps ........ :mod:`smallobs_lite.confidence`, :mod:`smallobs_lite.coverage`
 
 Conventions (frames, shapes) are stated once in :mod:`smallobs_lite.geometry`.
 """

@@ -12,7 +12,98 @@ import tempfile
 
 import numpy as np
 
-__all__ = ["run_bench", "bench_synth"]
+__all__ = ["run_bench", "bench_synth", "bench_lidar", "full_scan", "median_time"]
+
+
+def median_time(fn, repeats: int = 30, warmup: int = 3) -> float:
+    """Median wall time of ``fn()`` [s] over ``repeats`` calls after ``warmup`` calls."""
+    import time
+
+    for _ in range(warmup):
+        fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def full_scan(seed: int = 0) -> np.ndarray:
+    """A complete VLP-16 sweep (16 x 1800 = 28,800 returns, none dropped) inside a
+    30 m cylindrical room with a flat floor 1.75 m below the sensor and 20 small boxes
+    on the floor: the worst case for the breakpoint benchmark."""
+    from .data.rings import VLP16_LASER_TO_RING
+    from .synth.sensors import vlp16_directions
+
+    rng = np.random.default_rng(seed)
+    dirs, laser, _ = vlp16_directions()
+    h, R = 1.75, 30.0
+    horiz = np.hypot(dirs[:, 0], dirs[:, 1])
+    t_wall = R / horiz
+    t_floor = np.where(dirs[:, 2] < 0, h / np.maximum(-dirs[:, 2], 1e-9), np.inf)
+    t = np.minimum(t_wall, t_floor)
+    az = np.arctan2(dirs[:, 1], dirs[:, 0])
+    for _ in range(20):  # boxes: 20-40 cm wide, 25 cm tall, 5-25 m away
+        a0, dist, half = rng.uniform(-np.pi, np.pi), rng.uniform(5, 25), rng.uniform(0.1, 0.2)
+        near = (np.abs(np.angle(np.exp(1j * (az - a0)))) < half / dist)
+        z_at = dirs[:, 2] * dist / np.maximum(horiz, 1e-9)
+        hit = near & (t * horiz > dist) & (z_at <= -h + 0.25) & (z_at >= -h)
+        t = np.where(hit, dist / horiz, t)
+    t = t + rng.normal(0, 0.012, t.shape)
+    pts = np.zeros((len(t), 5), np.float32)
+    pts[:, :3] = dirs * t[:, None]
+    pts[:, 3] = 20
+    pts[:, 4] = VLP16_LASER_TO_RING[laser]
+    return pts
+
+
+def bench_lidar(repeats: int = 30) -> dict[str, float]:
+    """Breakpoints + segments (vectorised vs the plain loop), RANSAC and confidence maps."""
+    from .breakpoints import breakpoints_loop, detect_breakpoints, obstacle_segments
+    from .confidence import confidence_map
+    from .datasets import sample_sequence
+    from .lidar_baselines import ransac_obstacles
+
+    out: dict[str, float] = {}
+    full = full_scan()
+    seq = sample_sequence("test", 0)
+    sample = seq.read_points(seq.indices[5])
+    for name, pts in (("full", full), ("sample", sample)):
+        G = detect_breakpoints(pts)
+        if not np.array_equal(G, breakpoints_loop(pts)):
+            raise AssertionError(f"vectorised and loop breakpoints differ on the {name} scan")
+        out[f"{name}_points"] = float(len(pts))
+        out[f"{name}_breakpoints"] = median_time(lambda p=pts: detect_breakpoints(p), repeats)
+        out[f"{name}_bp_segments"] = median_time(
+            lambda p=pts: obstacle_segments(p, road="none", max_height=None), repeats)
+        out[f"{name}_loop"] = median_time(lambda p=pts: breakpoints_loop(p), 5, 1)
+        out[f"{name}_ransac"] = median_time(lambda p=pts: ransac_obstacles(p, road="none"),
+                                            max(3, repeats // 5), 1)
+    rng = np.random.default_rng(0)
+    anchors = np.stack([rng.uniform(5, 50, 300), rng.uniform(-8, 8, 300),
+                        rng.uniform(-1.7, -1.3, 300)], 1)
+    for sigma in (5.0, 7.0):
+        out[f"cmap_300_sigma{sigma:.0f}"] = median_time(
+            lambda s=sigma: confidence_map(anchors, seq.calibration, sigma=s), repeats)
+    return out
+
+
+def bench_widgets(updates: int = 12) -> dict[str, float]:
+    """One slider update of the chapter-02 explorer at 1280x720: recompute, and recompute
+    plus redraw (draw the figure and encode the PNG the notebook shows)."""
+    from .datasets import sample_sequence
+    from .widgets import BreakpointExplorer
+
+    seq = sample_sequence("test", 0)
+    ex = BreakpointExplorer(seq.read_frame(seq.indices[10]), seq.calibration)
+    ex.update()
+    ex.timings = {"recompute": [], "redraw": []}
+    for v in np.linspace(0.2, 0.8, updates):
+        ex.update(d_th=float(v))
+    r = np.asarray(ex.timings["recompute"])
+    d = np.asarray(ex.timings["redraw"])
+    return {"recompute": float(np.median(r)), "recompute_redraw": float(np.median(r + d))}
 
 
 def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str, float]:
@@ -48,5 +139,26 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         for k in ("raycast", "shading", "writing"):
             print(f"  {k:<8} {r[k] * 1e3:7.1f} ms")
         print(f"  total    {r['total'] * 1e3:7.1f} ms  ->  {1.0 / r['total']:.1f} frames/s")
+        return 0
+    if what == "lidar":
+        r = bench_lidar(repeats=max(10, repeats * 10))
+        print(f"LiDAR stage, {cores} cores, medians (vectorised and loop flags checked equal):")
+        for name in ("full", "sample"):
+            n = int(r[f"{name}_points"])
+            print(f"  {name} scan ({n} points):")
+            print(f"    breakpoints            {r[f'{name}_breakpoints'] * 1e3:8.2f} ms")
+            print(f"    breakpoints + segments {r[f'{name}_bp_segments'] * 1e3:8.2f} ms")
+            print(f"    plain Python loop      {r[f'{name}_loop'] * 1e3:8.2f} ms  "
+                  f"({r[f'{name}_loop'] / r[f'{name}_breakpoints']:.0f}x slower)")
+            print(f"    Open3D RANSAC plane    {r[f'{name}_ransac'] * 1e3:8.2f} ms")
+        for sigma in (5, 7):
+            print(f"  confidence map, 300 points, sigma {sigma} px: "
+                  f"{r[f'cmap_300_sigma{sigma}'] * 1e3:.2f} ms")
+        return 0
+    if what == "widgets":
+        r = bench_widgets()
+        print(f"chapter-02 sliders at 1280x720, {cores} cores, median of 12 updates:")
+        print(f"  recompute           {r['recompute'] * 1e3:7.1f} ms")
+        print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms")
         return 0
     raise ValueError(f"unknown benchmark {what!r}")

@@ -149,13 +149,18 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
     n = P.shape[0]
     # float32 geometry: ranges to 100 m keep ~10 um resolution, and the trigonometry and
     # sorting run on half the memory. The prediction itself is computed in float64.
-    xyz = np.asarray(P[:, :3], dtype=np.float32)
+    x, y, z = (np.ascontiguousarray(P[:, i], dtype=np.float32) for i in range(3))
     ring_all = np.asarray(P[:, 4], dtype=np.float32)
-    rng_all = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))
+    rng_all = np.sqrt(x * x + y * y + z * z)
     ok = np.isfinite(rng_all) & np.isfinite(ring_all) & (rng_all > 0)
-    idx = np.nonzero(ok)[0] if not ok.all() else np.arange(n)
-    ring = ring_all[idx].astype(np.int64)
-    az = np.arctan2(xyz[idx, 1], xyz[idx, 0]).astype(np.float64)
+    if ok.all():
+        idx = np.arange(n)
+        ring = ring_all.astype(np.int64)
+        az = np.arctan2(y, x).astype(np.float64)
+    else:
+        idx = np.nonzero(ok)[0]
+        ring = ring_all[idx].astype(np.int64)
+        az = np.arctan2(y[idx], x[idx]).astype(np.float64)
     # Sort by (ring, azimuth) with one key: ring * 8 + azimuth + pi (the azimuth term is
     # < 8). A stable sort by ring first, then a stable (run-aware) sort of the key, is
     # linear time for scans in the sensor's firing order and ~15x faster than lexsort.

@@ -1,0 +1,103 @@
+"""How much of the ground truth a confidence map covers (synthetic data only).
+
+An obstacle instance is *covered* when at least one of its pixels has confidence above
+0.5. The *off-obstacle mass* is the share of the map's total confidence that lies outside
+every obstacle. Used by chapters 03 (extrinsics, sigma), 04 (temporal propagation) and
+05 (calibration); ground truth only scores, it never builds a map.
+
+Explained in ``notebooks/03_confidence_maps.ipynb``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ._io import read_uint16_png
+from .data import Sequence, load_sequence
+from .lidar_eval import frame_truth
+from .synth.stats import DISTANCE_BANDS
+
+__all__ = ["covered_instances", "off_obstacle_mass", "coverage_by_band", "format_coverage"]
+
+
+def covered_instances(cmap: np.ndarray, instances: np.ndarray, threshold: float = 0.5) -> set:
+    """Ids of the instances (0 = none) with at least one pixel of ``cmap`` > threshold."""
+    cmap = np.asarray(cmap)
+    inst = np.asarray(instances)
+    if cmap.shape != inst.shape:
+        raise ValueError(f"cmap {cmap.shape} and instances {inst.shape} differ in size")
+    hot = (cmap > threshold) & (inst > 0)
+    return set(np.unique(inst[hot]).tolist())
+
+
+def off_obstacle_mass(cmap: np.ndarray, instances: np.ndarray) -> float:
+    """Share of the map's confidence outside every obstacle (0 for an empty map)."""
+    total = float(np.sum(cmap, dtype=np.float64))
+    if total <= 0:
+        return 0.0
+    return float(np.sum(cmap[np.asarray(instances) == 0], dtype=np.float64)) / total
+
+
+def coverage_by_band(sequences, maps: dict[str, Callable], bands=DISTANCE_BANDS,
+                     min_pixels: int = 1) -> dict[str, dict]:
+    """Instance coverage by distance band for several ways of building a map.
+
+    Parameters
+    ----------
+    sequences : Sequences or folders with ``ground_truth/``.
+    maps : name -> callable(frame, sequence) -> (H, W) confidence map.
+    min_pixels : instances with fewer visible pixels are not counted.
+
+    Returns
+    -------
+    name -> {"covered", "visible", "rate", "off_mass", "bands": [{"band", "visible",
+    "covered", "rate"}]}.
+    """
+    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    acc = {n: {"counts": np.zeros((len(bands), 2), np.int64), "mass": []} for n in maps}
+    for seq in seqs:
+        for k in seq.indices:
+            frame = seq.read_frame(k)
+            _, visible, _ = frame_truth(seq, k)
+            inst = read_uint16_png(seq.path / "ground_truth" / "instances" / f"{k:010d}.png")
+            ids, counts = np.unique(inst[inst > 0], return_counts=True)
+            big = {i for i, c in zip(ids.tolist(), counts.tolist(), strict=True)
+                   if c >= min_pixels}
+            for name, fn in maps.items():
+                cmap = fn(frame, seq)
+                cov = covered_instances(cmap, inst)
+                acc[name]["mass"].append(off_obstacle_mass(cmap, inst))
+                for i, dist in visible.items():
+                    if i not in big:
+                        continue
+                    for b, (lo, hi) in enumerate(bands):
+                        if lo <= dist < hi:
+                            acc[name]["counts"][b] += [1, i in cov]
+    out = {}
+    for name, a in acc.items():
+        rows = [{"band": f"{lo}-{hi} m", "visible": int(v), "covered": int(c),
+                 "rate": c / v if v else float("nan")}
+                for (lo, hi), (v, c) in zip(bands, a["counts"].tolist(), strict=True)]
+        vis = int(a["counts"][:, 0].sum())
+        cov = int(a["counts"][:, 1].sum())
+        out[name] = {"visible": vis, "covered": cov, "rate": cov / vis if vis else float("nan"),
+                     "off_mass": float(np.mean(a["mass"])) if a["mass"] else float("nan"),
+                     "bands": rows}
+    return out
+
+
+def format_coverage(results: dict[str, dict]) -> str:
+    """Plain-text table of coverage rates by band, overall, and off-obstacle mass."""
+    names = list(results)
+    bands = [b["band"] for b in results[names[0]]["bands"]]
+    head = f"{'map':<28}" + "".join(f"{b:>9}" for b in bands) + f"{'all':>8}{'off-mass':>10}"
+    lines = [head, "-" * len(head)]
+    for n in names:
+        r = results[n]
+        cells = "".join(f"{b['rate']:>9.2f}" if b["visible"] else f"{'-':>9}" for b in r["bands"])
+        lines.append(f"{n:<28}{cells}{r['rate']:>8.2f}{r['off_mass']:>10.2f}")
+    vis = "".join(f"{b['visible']:>9d}" for b in results[names[0]]["bands"])
+    lines.append(f"{'(visible instances)':<28}{vis}")
+    return "\n".join(lines)

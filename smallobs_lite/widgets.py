@@ -1,0 +1,236 @@
+"""Interactive controls for chapters 02-03: sliders for d_th, the span rule, theta and sigma.
+
+One figure, three panels — a ring's range profile with its breakpoints, the image with the
+projected obstacle segments, and the confidence map — updated in place (artists' data are
+replaced, the figure is never rebuilt) and shown as an ``ipywidgets.Image``. Sliders use
+``continuous_update=False``: a redraw takes longer than a drag event.
+
+Explained in ``notebooks/02_breakpoint_geometry.ipynb`` and
+``notebooks/03_confidence_maps.ipynb``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .breakpoints import ground_plane, obstacle_segments, ring_scan, road_mask
+from .confidence import confidence_map
+from .data.calibration import Calibration
+from .data.sequence import Frame
+from .geometry import project
+
+__all__ = ["BreakpointExplorer"]
+
+
+class BreakpointExplorer:
+    """Sliders over the LiDAR stage of one frame.
+
+    Parameters
+    ----------
+    frame : the Frame to explore (image + scan).
+    calib : its Calibration.
+    ring : the ring whose range profile is shown (default: the lowest ring with an
+        obstacle segment at the default settings, else 3).
+    azimuth_window_deg : azimuth range of the profile panel.
+    road : road estimate (label-free ``"auto"`` by default). It is computed once at the
+        default parameters and reused while the sliders move.
+    extrinsics : name -> 4x4 T_cam_lidar offered in a dropdown (default: the calibration's
+        true and, when present, coarse extrinsics).
+    """
+
+    def __init__(self, frame: Frame, calib: Calibration, ring: int | None = None,
+                 azimuth_window_deg=(-40.0, 40.0), road="auto", extrinsics=None,
+                 d_th: float = 0.4, max_span_deg: float = 2.0, theta_deg: float = 0.2,
+                 sigma: float = 5.0):
+        self.frame, self.calib = frame, calib
+        self.points = frame.points
+        self.window = azimuth_window_deg
+        self.plane = ground_plane(self.points)
+        rs = ring_scan(self.points)
+        self.road = road_mask(self.points, rs, road, plane=self.plane)
+        self.extrinsics = extrinsics or {"true": calib.T_cam_lidar}
+        if extrinsics is None and calib.T_cam_lidar_coarse is not None:
+            self.extrinsics["coarse"] = calib.T_cam_lidar_coarse
+        self.params = dict(d_th=d_th, max_span_deg=max_span_deg, theta_deg=theta_deg,
+                           sigma=sigma, extrinsics=next(iter(self.extrinsics)))
+        seg = self._segments()
+        if ring is None:
+            rings = np.unique(seg.ring)
+            ring = int(rings.min()) if rings.size else 3
+        self.params["ring"] = int(ring)
+        self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
+        self._fig = None
+        self._image = None
+        self.widget = None
+
+    # ------------------------------------------------------------------ computation
+    def _segments(self):
+        p = self.params
+        rs = ring_scan(self.points, d_th=p["d_th"], theta_deg=p["theta_deg"])
+        return obstacle_segments(self.points, d_th=p["d_th"], max_span_deg=p["max_span_deg"],
+                                 rs=rs, road_flags=self.road, plane=self.plane)
+
+    def recompute(self, **params):
+        """Segments and confidence map for the given parameters (and store them)."""
+        t0 = time.perf_counter()
+        self.params.update(params)
+        self.segments = self._segments()
+        T = self.extrinsics[self.params["extrinsics"]]
+        obstacle_pts = self.points[self.segments.mask]
+        self.cmap = confidence_map(obstacle_pts, self.calib, sigma=self.params["sigma"],
+                                   T_cam_lidar=T)
+        pr = project(obstacle_pts, self.calib, T_cam_lidar=T)
+        self.segment_uv = pr.uv[pr.valid]
+        self.timings["recompute"].append(time.perf_counter() - t0)
+        return self.segments, self.cmap
+
+    # ------------------------------------------------------------------ drawing
+    def figure(self):
+        """Build the figure once (three panels) and return it."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        if self._fig is not None:
+            return self._fig
+        self.recompute()
+        # A Figure outside pyplot: the inline backend does not show it a second time at the
+        # end of the cell, and its Agg canvas can redraw in place.
+        fig = Figure(figsize=(11, 6.4), dpi=72)
+        FigureCanvasAgg(fig)
+        gs = fig.add_gridspec(2, 2, height_ratios=[1.0, 1.25], left=0.06, right=0.99,
+                              top=0.94, bottom=0.02, hspace=0.28, wspace=0.03)
+        ax_p = fig.add_subplot(gs[0, :])
+        ax_i = fig.add_subplot(gs[1, 0])
+        ax_c = fig.add_subplot(gs[1, 1])
+        (self._line,) = ax_p.plot([], [], "-", color="0.6", lw=0.8)
+        (self._pts,) = ax_p.plot([], [], ".", color="tab:blue", ms=3, label="returns")
+        (self._neg,) = ax_p.plot([], [], "v", color="tab:red", ms=7, label="G = -1")
+        (self._pos,) = ax_p.plot([], [], "^", color="tab:green", ms=7, label="G = +1")
+        (self._seg,) = ax_p.plot([], [], "o", mfc="none", mec="k", ms=8, label="in a segment")
+        ax_p.set_xlim(self.window[1], self.window[0])
+        ax_p.set_xlabel("azimuth [deg] (positive = left)")
+        ax_p.set_ylabel("range [m]")
+        ax_p.legend(loc="upper right", fontsize=8, ncol=4)
+        # Images are shown at half resolution (with full-resolution coordinates): the
+        # figure renders about twice as fast and the screen shows no difference.
+        extent = (-0.5, self.calib.width - 0.5, self.calib.height - 0.5, -0.5)
+        ax_i.imshow(self.frame.image[::2, ::2], extent=extent, interpolation="nearest")
+        self._scat = ax_i.scatter([], [], s=25, facecolors="none", edgecolors="magenta",
+                                  linewidths=1.2)
+        ax_i.set_xlim(0, self.calib.width)
+        ax_i.set_ylim(self.calib.height, 0)
+        ax_i.axis("off")
+        self._im = ax_c.imshow(self._half(self.cmap), cmap="magma", vmin=0, vmax=1,
+                               extent=extent, interpolation="nearest")
+        ax_c.axis("off")
+        self._ax_p, self._ax_i, self._ax_c = ax_p, ax_i, ax_c
+        self._fig = fig
+        self._update_artists()
+        return fig
+
+    def _update_artists(self):
+        p, seg = self.params, self.segments
+        az = np.degrees(np.arctan2(self.points[:, 1], self.points[:, 0]))
+        rng = np.linalg.norm(self.points[:, :3].astype(np.float64), axis=1)
+        sel = (self.points[:, 4] == p["ring"]) & (az >= self.window[0]) & (az <= self.window[1])
+        idx = np.nonzero(sel)[0]
+        idx = idx[np.argsort(az[idx])]
+        self._line.set_data(az[idx], rng[idx])
+        self._pts.set_data(az[idx], rng[idx])
+        G = seg.G[idx]
+        self._neg.set_data(az[idx][G < 0], rng[idx][G < 0])
+        self._pos.set_data(az[idx][G > 0], rng[idx][G > 0])
+        m = seg.mask[idx]
+        self._seg.set_data(az[idx][m], rng[idx][m])
+        if idx.size:
+            lo, hi = np.percentile(rng[idx], [1, 99])
+            pad = max(0.5, 0.1 * (hi - lo))
+            self._ax_p.set_ylim(max(0, lo - pad), hi + pad)
+        self._ax_p.set_title(
+            f"ring {p['ring']}   d_th {p['d_th']:.2f} m   theta {p['theta_deg']:.2f} deg   "
+            f"span < {p['max_span_deg']:.1f} deg   ->   {len(seg)} segments in the scan",
+            fontsize=10)
+        self._scat.set_offsets(self.segment_uv if len(self.segment_uv) else np.zeros((0, 2)))
+        self._ax_i.set_title(f"{len(self.segment_uv)} obstacle points in the image "
+                             f"({p['extrinsics']} extrinsics)")
+        self._im.set_data(self._half(self.cmap))
+        self._ax_c.set_title(f"confidence map, sigma {p['sigma']:.1f} px")
+
+    @staticmethod
+    def _half(cmap: np.ndarray) -> np.ndarray:
+        # 2x2 max-pooling keeps one-pixel anchors visible at half resolution.
+        h, w = (cmap.shape[0] // 2) * 2, (cmap.shape[1] // 2) * 2
+        return cmap[:h, :w].reshape(h // 2, 2, w // 2, 2).max(axis=(1, 3))
+
+    def update(self, **params):
+        """Recompute, update the artists in place and redraw; returns the PNG bytes.
+
+        The figure is drawn on its Agg canvas and encoded with OpenCV into an
+        ``ipywidgets.Image`` whose value is replaced: no figure is rebuilt, no output is
+        cleared (no flicker), and the slow double draw of the inline backend's
+        ``bbox_inches="tight"`` is avoided.
+        """
+        self.figure()
+        self.recompute(**params)
+        t0 = time.perf_counter()
+        self._update_artists()
+        png = self.render_png()
+        if self._image is not None:
+            self._image.value = png
+        self.timings["redraw"].append(time.perf_counter() - t0)
+        return png
+
+    def render_png(self) -> bytes:
+        """Draw the current figure and return it as PNG bytes."""
+        import cv2
+
+        fig = self.figure()
+        fig.canvas.draw()
+        rgba = np.asarray(fig.canvas.buffer_rgba())
+        ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
+                               [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        if not ok:  # pragma: no cover - OpenCV always encodes an RGB array
+            raise RuntimeError("PNG encoding of the figure failed")
+        return buf.tobytes()
+
+    def show(self):
+        """The ipywidgets panel: sliders above the figure (an ``ipywidgets.Image``)."""
+        import ipywidgets as W
+
+        p = self.params
+        style = {"description_width": "110px"}
+        layout = W.Layout(width="420px")
+        sliders = {
+            "d_th": W.FloatSlider(value=p["d_th"], min=0.05, max=1.5, step=0.05,
+                                  description="d_th [m]", continuous_update=False,
+                                  style=style, layout=layout),
+            "max_span_deg": W.FloatSlider(value=p["max_span_deg"], min=0.2, max=10.0,
+                                          step=0.2, description="span rule [deg]",
+                                          continuous_update=False, style=style,
+                                          layout=layout),
+            "theta_deg": W.FloatSlider(value=p["theta_deg"], min=0.1, max=0.4, step=0.01,
+                                       description="theta [deg]", continuous_update=False,
+                                       style=style, layout=layout, readout_format=".2f"),
+            "sigma": W.FloatSlider(value=p["sigma"], min=1.0, max=15.0, step=0.5,
+                                   description="sigma [px]", continuous_update=False,
+                                   style=style, layout=layout),
+            "ring": W.IntSlider(value=p["ring"], min=0, max=15, description="ring",
+                                continuous_update=False, style=style, layout=layout),
+            "extrinsics": W.Dropdown(options=list(self.extrinsics), value=p["extrinsics"],
+                                     description="extrinsics", style=style, layout=layout),
+        }
+        self.sliders = sliders
+        self._image = W.Image(value=self.render_png(), format="png",
+                              layout=W.Layout(width="100%", max_width="900px"))
+
+        def on_change(change):
+            self.update(**{k: w.value for k, w in sliders.items()})
+
+        for w in sliders.values():
+            w.observe(on_change, names="value")
+        grid = W.GridBox(list(sliders.values()),
+                         layout=W.Layout(grid_template_columns="repeat(2, 440px)"))
+        self.widget = W.VBox([grid, self._image])
+        return self.widget
