@@ -12,7 +12,8 @@ import tempfile
 
 import numpy as np
 
-__all__ = ["run_bench", "bench_synth", "bench_lidar", "full_scan", "median_time"]
+__all__ = ["run_bench", "bench_synth", "bench_lidar", "bench_temporal", "bench_widgets",
+           "full_scan", "median_time"]
 
 
 def median_time(fn, repeats: int = 30, warmup: int = 3) -> float:
@@ -89,6 +90,47 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
     return out
 
 
+def bench_temporal(history: int = 4, repeats: int = 3) -> dict[str, float]:
+    """Per-frame time of temporal aggregation (history 4, 1280x720) over the sample test
+    sequences, LiDAR stage excluded; also the ROI count searched per frame."""
+    import time
+
+    from .breakpoints import obstacle_segments
+    from .confidence import confidence_map
+    from .data import load_sequence, load_split
+    from .datasets import samples_root
+    from .temporal import ForwardProjector, TemporalAggregator, lidar_rois
+
+    frames = []
+    for path in load_split(samples_root(), "test"):
+        seq = load_sequence(path)
+        for k in seq.indices:
+            fr = seq.read_frame(k)
+            seg = obstacle_segments(fr.points)
+            pts = fr.points[seg.mask]
+            frames.append((seq, fr, confidence_map(pts, seq.calibration),
+                           lidar_rois(fr.points, seg, seq.calibration), pts))
+    ta_t, fp_t, n_roi = [], [], []
+    for _ in range(repeats):
+        ta = fp = None
+        last = None
+        for seq, fr, cm, rois, pts in frames:
+            if last is not seq:
+                ta = TemporalAggregator(seq.calibration, history)
+                fp = ForwardProjector(seq.calibration, history)
+                last = seq
+            t0 = time.perf_counter()
+            ta.step(fr.image, cm, rois, fr.pose, fr.index)
+            ta_t.append(time.perf_counter() - t0)
+            n_roi.append(len(ta.last_matches))
+            t0 = time.perf_counter()
+            fp.step(cm, pts, fr.pose, fr.index)
+            fp_t.append(time.perf_counter() - t0)
+    return {"aggregation": float(np.median(ta_t)), "aggregation_p90": float(
+        np.percentile(ta_t, 90)), "forward": float(np.median(fp_t)),
+        "templates_per_frame": float(np.mean(n_roi))}
+
+
 def bench_widgets(updates: int = 12) -> dict[str, float]:
     """One slider update of the chapter-02 explorer at 1280x720: recompute, and recompute
     plus redraw (draw the figure and encode the PNG the notebook shows)."""
@@ -154,6 +196,15 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         for sigma in (5, 7):
             print(f"  confidence map, 300 points, sigma {sigma} px: "
                   f"{r[f'cmap_300_sigma{sigma}'] * 1e3:.2f} ms")
+        return 0
+    if what == "temporal":
+        r = bench_temporal(repeats=repeats)
+        print(f"temporal propagation, history 4, 1280x720, {cores} cores (LiDAR stage "
+              "excluded):")
+        print(f"  template-matching aggregation  median {r['aggregation'] * 1e3:6.1f} ms, "
+              f"90th percentile {r['aggregation_p90'] * 1e3:6.1f} ms, "
+              f"{r['templates_per_frame']:.1f} templates per frame")
+        print(f"  odometry forward projection    median {r['forward'] * 1e3:6.1f} ms")
         return 0
     if what == "widgets":
         r = bench_widgets()

@@ -89,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_synth)
 
     sp = sub.add_parser("bench", help="benchmarks: medians and splits on this machine")
-    sp.add_argument("what", choices=["synth", "lidar", "widgets"], help="what to benchmark")
+    sp.add_argument("what", choices=["synth", "lidar", "temporal", "widgets"],
+                    help="what to benchmark")
     sp.add_argument("--frames", type=int, default=20, help="frames per repeat (default 20)")
     sp.add_argument("--repeats", type=int, default=3, help="repeats (default 3)")
     sp.set_defaults(func=_cmd_bench)

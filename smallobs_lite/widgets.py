@@ -21,7 +21,31 @@ from .data.calibration import Calibration
 from .data.sequence import Frame
 from .geometry import project
 
-__all__ = ["BreakpointExplorer"]
+__all__ = ["BreakpointExplorer", "TemporalExplorer"]
+
+
+def _figure_png(fig) -> bytes:
+    """Draw a figure on its Agg canvas and encode it as PNG with OpenCV (fast)."""
+    import cv2
+
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
+                           [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:  # pragma: no cover - OpenCV always encodes an RGB array
+        raise RuntimeError("PNG encoding of the figure failed")
+    return buf.tobytes()
+
+
+def _agg_figure(figsize):
+    """A Figure outside pyplot with its own Agg canvas: the inline backend does not show it
+    a second time at the end of the cell, and it redraws in place."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=72)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 class BreakpointExplorer:
@@ -89,16 +113,10 @@ class BreakpointExplorer:
     # ------------------------------------------------------------------ drawing
     def figure(self):
         """Build the figure once (three panels) and return it."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
         if self._fig is not None:
             return self._fig
         self.recompute()
-        # A Figure outside pyplot: the inline backend does not show it a second time at the
-        # end of the cell, and its Agg canvas can redraw in place.
-        fig = Figure(figsize=(11, 6.4), dpi=72)
-        FigureCanvasAgg(fig)
+        fig = _agg_figure((11, 6.4))
         gs = fig.add_gridspec(2, 2, height_ratios=[1.0, 1.25], left=0.06, right=0.99,
                               top=0.94, bottom=0.02, hspace=0.28, wspace=0.03)
         ax_p = fig.add_subplot(gs[0, :])
@@ -184,16 +202,7 @@ class BreakpointExplorer:
 
     def render_png(self) -> bytes:
         """Draw the current figure and return it as PNG bytes."""
-        import cv2
-
-        fig = self.figure()
-        fig.canvas.draw()
-        rgba = np.asarray(fig.canvas.buffer_rgba())
-        ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
-                               [cv2.IMWRITE_PNG_COMPRESSION, 1])
-        if not ok:  # pragma: no cover - OpenCV always encodes an RGB array
-            raise RuntimeError("PNG encoding of the figure failed")
-        return buf.tobytes()
+        return _figure_png(self.figure())
 
     def show(self):
         """The ipywidgets panel: sliders above the figure (an ``ipywidgets.Image``)."""
@@ -234,3 +243,119 @@ class BreakpointExplorer:
                          layout=W.Layout(grid_template_columns="repeat(2, 440px)"))
         self.widget = W.VBox([grid, self._image])
         return self.widget
+
+
+class TemporalExplorer:
+    """Sliders for temporal aggregation on one frame: history length and acceptance score.
+
+    The LiDAR stage of the frames ``index - 8 .. index`` is computed once; each slider move
+    re-runs only the aggregation over them and redraws the current image with every tried
+    match (green accepted, red rejected, grey flat or unmatched) and the aggregated map.
+
+    Explained in ``notebooks/04_temporal_matching.ipynb``.
+    """
+
+    def __init__(self, seq, index: int, history: int = 4, threshold: float = 0.9,
+                 span: int = 8, sigma: float = 5.0, **aggregator_kw):
+        from .temporal import lidar_rois
+
+        self.seq, self.index = seq, index
+        self.params = {"history": int(history), "threshold": float(threshold)}
+        self.kw = aggregator_kw
+        pos = seq.indices.index(index)
+        self.frames = []
+        for k in seq.indices[max(0, pos - span):pos + 1]:
+            fr = seq.read_frame(k)
+            seg = obstacle_segments(fr.points)
+            pts = fr.points[seg.mask]
+            self.frames.append((fr, confidence_map(pts, seq.calibration, sigma=sigma),
+                                lidar_rois(fr.points, seg, seq.calibration), pts))
+        self._fig = None
+        self._image = None
+        self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
+
+    def recompute(self, **params):
+        from .temporal import TemporalAggregator
+
+        t0 = time.perf_counter()
+        self.params.update(params)
+        ta = TemporalAggregator(self.seq.calibration, history=self.params["history"],
+                                threshold=self.params["threshold"], **self.kw)
+        for fr, cm, rois, pts in self.frames:
+            out = ta.step(fr.image, cm, rois, fr.pose, fr.index, pts)
+        self.current_map = self.frames[-1][1]
+        self.aggregated = out
+        self.matches = ta.last_matches
+        self.timings["recompute"].append(time.perf_counter() - t0)
+        return out
+
+    def figure(self):
+        if self._fig is not None:
+            return self._fig
+        self.recompute()
+        fig = _agg_figure((11, 3.9))
+        gs = fig.add_gridspec(1, 2, left=0.01, right=0.99, top=0.9, bottom=0.02, wspace=0.03)
+        self._ax_i = fig.add_subplot(gs[0, 0])
+        self._ax_m = fig.add_subplot(gs[0, 1])
+        extent = (-0.5, self.seq.calibration.width - 0.5, self.seq.calibration.height - 0.5,
+                  -0.5)
+        self._ax_i.imshow(self.frames[-1][0].image[::2, ::2], extent=extent)
+        self._acc = self._ax_i.scatter([], [], s=140, facecolors="none", edgecolors="lime",
+                                       linewidths=1.5)
+        self._rej = self._ax_i.scatter([], [], s=140, facecolors="none", edgecolors="red",
+                                       linewidths=1.0)
+        self._im = self._ax_m.imshow(BreakpointExplorer._half(self.aggregated), cmap="magma",
+                                     vmin=0, vmax=1, extent=extent, interpolation="nearest")
+        for ax in (self._ax_i, self._ax_m):
+            ax.axis("off")
+        self._fig = fig
+        self._update_artists()
+        return fig
+
+    def _update_artists(self):
+        acc = np.array([m["match"] for m in self.matches if m["accepted"]]).reshape(-1, 2)
+        rej = np.array([m["match"] for m in self.matches
+                        if not m["accepted"] and m["match"] is not None]).reshape(-1, 2)
+        self._acc.set_offsets(acc)
+        self._rej.set_offsets(rej)
+        self._im.set_data(BreakpointExplorer._half(self.aggregated))
+        p = self.params
+        self._ax_i.set_title(f"frame {self.index}: {len(acc)} accepted / {len(self.matches)} "
+                             f"templates (history {p['history']}, score >= "
+                             f"{p['threshold']:.2f})", fontsize=10)
+        gain = float(self.aggregated.sum() - self.current_map.sum())
+        self._ax_m.set_title(f"aggregated map (+{gain:.0f} confidence over the current scan)",
+                             fontsize=10)
+
+    def update(self, **params) -> bytes:
+        self.figure()
+        self.recompute(**params)
+        t0 = time.perf_counter()
+        self._update_artists()
+        png = _figure_png(self._fig)
+        if self._image is not None:
+            self._image.value = png
+        self.timings["redraw"].append(time.perf_counter() - t0)
+        return png
+
+    def show(self):
+        import ipywidgets as W
+
+        style = {"description_width": "130px"}
+        self.sliders = {
+            "history": W.IntSlider(value=self.params["history"], min=0, max=8,
+                                   description="history [frames]", continuous_update=False,
+                                   style=style),
+            "threshold": W.FloatSlider(value=self.params["threshold"], min=0.5, max=1.0,
+                                       step=0.01, description="acceptance score",
+                                       continuous_update=False, style=style),
+        }
+        self._image = W.Image(value=_figure_png(self.figure()), format="png",
+                              layout=W.Layout(width="100%", max_width="900px"))
+
+        def on_change(change):
+            self.update(**{k: w.value for k, w in self.sliders.items()})
+
+        for w in self.sliders.values():
+            w.observe(on_change, names="value")
+        return W.VBox([W.HBox(list(self.sliders.values())), self._image])

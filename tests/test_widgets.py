@@ -40,3 +40,20 @@ def test_more_permissive_threshold_finds_more_breakpoints():
     assert np.count_nonzero(ex.segments.G) > strict
     png = ex.render_png()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_temporal_explorer_sliders():
+    from smallobs_lite.widgets import TemporalExplorer
+
+    seq = sample_sequence("test", 0)
+    ex = TemporalExplorer(seq, seq.indices[7])
+    panel = ex.show()
+    first = ex._image.value
+    tried = len(ex.matches)
+    ex.sliders["history"].value = 0
+    assert ex.matches == [] and ex._image.value != first
+    np.testing.assert_array_equal(ex.aggregated, ex.current_map)
+    ex.sliders["history"].value = 4
+    assert len(ex.matches) == tried
+    ex.sliders["threshold"].value = 0.5
+    assert sum(m["accepted"] for m in ex.matches) >= 0 and len(panel.children) == 2
