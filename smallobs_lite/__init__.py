@@ -11,6 +11,7 @@ Chapters (``notebooks/``) and the modules that hold their helpers:
   :mod:`smallobs_lite.widgets`
 * 03 confidence maps ........ :mod:`smallobs_lite.confidence`, :mod:`smallobs_lite.coverage`
 * 04 temporal matching ...... :mod:`smallobs_lite.temporal`
+* 05 Hausdorff calibration .. :mod:`smallobs_lite.calibration`
 
 Conventions (frames, shapes) are stated once in :mod:`smallobs_lite.geometry`.
 """

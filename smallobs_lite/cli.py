@@ -54,6 +54,64 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_frames(text: str | None, seq) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            lo = int(a) if a else seq.indices[0]
+            hi = int(b) if b else seq.indices[-1] + 1
+            return [k for k in seq.indices if lo <= k < hi]
+        return [int(v) for v in text.split(",") if v]
+    except ValueError:
+        raise ValueError(f"--frames: expected START:STOP or a comma list, got {text!r}") from None
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .calibration import extrinsic_error, make_samples, refine_extrinsics
+    from .data import load_sequence
+
+    seq = load_sequence(args.sequence)
+    c = seq.calibration
+    if args.init == "coarse" and c.T_cam_lidar_coarse is None:
+        raise ValueError(f"{seq.path / 'calib.json'}: field 'T_cam_lidar_coarse' is absent; "
+                         "use --init current")
+    T0 = c.T_cam_lidar_coarse if args.init == "coarse" else c.T_cam_lidar
+    frames = _parse_frames(args.frames, seq)
+    out = Path(args.out).expanduser().resolve() if args.out else None
+    if out is not None and out.exists() and not args.overwrite:
+        raise FileExistsError(f"--out {out}: exists (pass --overwrite to replace it)")
+    samples = make_samples(seq, frames=frames, select=args.select, T_init=T0)
+    if not samples:
+        raise ValueError(f"{seq.path}: no frame with labelled obstacles and LiDAR obstacle "
+                         "points near them")
+    res = refine_extrinsics(samples, c.K, T0, c.width, c.height, loss=args.loss)
+    n_pts = sum(len(s.points) for s in samples)
+    print(f"sequence   {seq.name}: {len({s.index for s in samples})} frames, "
+          f"{len(samples)} obstacles, {n_pts} points ({args.select})")
+    print(f"loss       {args.loss}: {res.initial_loss:.2f} px -> {res.final_loss:.2f} px in "
+          f"{res.iterations} iterations, {res.seconds:.1f} s")
+    if (seq.path / "ground_truth").is_dir() and args.init == "coarse":
+        for name, T in (("before", T0), ("after", res.T)):
+            rot, trans = extrinsic_error(T, c.T_cam_lidar)
+            print(f"{name:<10} rotation error {rot:.3f} deg, translation error {trans:.2f} cm "
+                  "(synthetic: true extrinsics known)")
+    for f in res.flags:
+        print(f"note       {f}")
+    if out is not None:
+        from .data.calibration import Calibration
+
+        Calibration(K=c.K, T_cam_lidar=res.T, width=c.width, height=c.height,
+                    distortion=c.distortion, T_cam_lidar_coarse=T0,
+                    source=f"Hausdorff refinement of {seq.name} ({args.loss}, "
+                           f"{len(samples)} obstacles); T_cam_lidar_coarse = the start").save(out)
+        print(f"wrote      {out}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
@@ -87,6 +145,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--overwrite", action="store_true", help="replace existing sequences")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_synth)
+
+    sp = sub.add_parser("calibrate", help="refine T_cam_lidar by the Hausdorff projection loss")
+    sp.add_argument("sequence", help="a labelled sequence folder")
+    sp.add_argument("--frames", default=None, help="START:STOP or a comma list of frames")
+    sp.add_argument("--out", default=None, help="write the refined calib.json here")
+    sp.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    sp.add_argument("--loss", default="smooth", choices=["hard", "smooth", "mean"])
+    sp.add_argument("--select", default="detector", choices=["detector", "truth"],
+                    help="points from the breakpoint detector (default) or, synthetic only, "
+                    "the per-point labels (an upper bound)")
+    sp.add_argument("--init", default="coarse", choices=["coarse", "current"],
+                    help="start from T_cam_lidar_coarse (default) or T_cam_lidar")
+    sp.set_defaults(func=_cmd_calibrate)
 
     sp = sub.add_parser("bench", help="benchmarks: medians and splits on this machine")
     sp.add_argument("what", choices=["synth", "lidar", "temporal", "widgets"],

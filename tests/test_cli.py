@@ -31,3 +31,21 @@ def test_info_missing_folder_is_a_clear_error(tmp_path, capsys):
 def test_check_passes_here(capsys):
     assert main(["check"]) == 0
     assert "All checks passed." in capsys.readouterr().out
+
+
+def test_calibrate_cli(tmp_path, capsys):
+    from smallobs_lite.data import Calibration
+    from smallobs_lite.datasets import samples_root
+
+    seq_dir = samples_root() / "test" / "syn_test_curb"
+    out = tmp_path / "refined.json"
+    assert main(["calibrate", str(seq_dir), "--frames", "0:12", "--select", "truth",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "rotation error" in text and "px ->" in text and out.is_file()
+    refined = Calibration.load(out)
+    original = Calibration.load(seq_dir / "calib.json")
+    assert not (refined.T_cam_lidar == original.T_cam_lidar_coarse).all()
+    assert main(["calibrate", str(seq_dir), "--out", str(out)]) == 2  # exists
+    assert "--overwrite" in capsys.readouterr().err
+    assert main(["calibrate", str(seq_dir), "--frames", "x:y"]) == 2

@@ -1,0 +1,450 @@
+"""Hausdorff-distance refinement of the LiDAR-camera extrinsics (paper §IV-C).
+
+If the extrinsics are right, LiDAR points on small obstacles project *inside* the annotated
+obstacle pixels. The loss is the directed Hausdorff distance from the projected points P1
+to the obstacle pixels P2, ``d(P1, P2) = max_p min_q |p - q|``, made differentiable by a
+distance transform of each mask (computed once) sampled bilinearly at the projected points.
+The correction ``xi = (nu, omega)`` — translation [m] and rotation vector [rad], applied on
+the left in the camera frame, ``T = [R(omega) | nu] @ T_init`` — is found with Adam, with
+separate step sizes for rotation and translation.
+
+Choices stated once:
+
+* the rotation map is the exact Rodrigues formula with a finite gradient at omega = 0
+  (:func:`smallobs_lite.geometry.so3_exp_torch`); the paper prints it with typos;
+* points behind the camera or outside the image are **penalised**, not dropped: outside,
+  the value is the distance transform at the border plus the distance to the image;
+  behind the camera, the image diagonal plus a term that pulls the point forward;
+* three reductions per frame: ``"hard"`` (the max: the paper), ``"smooth"`` (a log-mean-exp
+  soft maximum, the default: the hard max sends gradient to one point only) and ``"mean"``;
+* the returned transform is the best one found on the full loss and never worse than
+  ``T_init``; what could not be observed is reported in ``flags``.
+
+Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import check_rigid, se3_inverse, so3_log, xi_to_matrix
+
+__all__ = [
+    "CalibSample",
+    "RefineResult",
+    "distance_transform",
+    "make_samples",
+    "hausdorff_values",
+    "hausdorff_loss",
+    "refine_extrinsics",
+    "extrinsic_error",
+    "perturb",
+    "LOSSES",
+]
+
+LOSSES = ("hard", "smooth", "mean")
+
+
+@dataclass
+class CalibSample:
+    """LiDAR obstacle points and the annotated obstacle pixels they should project into:
+    one frame (``pair="union"``) or one obstacle of a frame (``pair="instance"``)."""
+
+    points: np.ndarray  # (M, 3) LiDAR frame [m]
+    mask: np.ndarray  # (H, W) bool, annotated obstacle pixels
+    dt: np.ndarray  # (H, W) float32 distance [px] to the nearest mask pixel (0 inside)
+    index: int = -1
+
+
+@dataclass
+class RefineResult:
+    """What :func:`refine_extrinsics` returns."""
+
+    T: np.ndarray  # (4, 4) refined T_cam_lidar
+    T_init: np.ndarray
+    initial_loss: float  # full loss [px] at T_init
+    final_loss: float  # full loss [px] at T (<= initial_loss)
+    history: list[float] = field(default_factory=list)  # minibatch loss per iteration
+    full_history: list[tuple[int, float]] = field(default_factory=list)  # (iter, full loss)
+    params: list[np.ndarray] = field(default_factory=list)  # xi per iteration (6,)
+    iterations: int = 0
+    seconds: float = 0.0
+    converged: bool = False
+    flags: list[str] = field(default_factory=list)
+
+
+def distance_transform(mask: np.ndarray) -> np.ndarray:
+    """Euclidean distance [px] of every pixel to the nearest True pixel of ``mask``."""
+    from scipy.ndimage import distance_transform_edt
+
+    m = np.asarray(mask, dtype=bool)
+    if not m.any():
+        raise ValueError("distance_transform: the mask is empty")
+    return distance_transform_edt(~m).astype(np.float32)
+
+
+def make_samples(seq, frames=None, select: str = "detector", T_init=None,
+                 radius_px: float = 40.0, min_points: int = 1, pair: str = "instance",
+                 ambiguity_px: float = 25.0) -> list[CalibSample]:
+    """Refinement samples from a labelled sequence.
+
+    Parameters
+    ----------
+    seq : a Sequence with labels.
+    frames : frame numbers to use (default: all labelled frames).
+    select : ``"detector"`` — points of the breakpoint detector's segments whose projection
+        with ``T_init`` lies within ``radius_px`` of an annotated obstacle (the paper's
+        selection; label-free LiDAR stage), or ``"truth"`` — the synthetic per-point
+        obstacle labels (an upper bound; needs ``ground_truth/``).
+    T_init : extrinsics used to pre-select points (default: the coarse ones if present).
+    radius_px : how far from an annotated obstacle a detector point may project [px].
+    pair : ``"instance"`` (default) — each point is paired with the annotated obstacle
+        (connected component of the mask) nearest to its projection with ``T_init``, one
+        sample per obstacle, so that the optimiser cannot satisfy the loss by sliding a
+        point onto a *different* obstacle; ``"union"`` — the paper's literal form, one
+        sample per frame against all obstacle pixels. With ``select="truth"`` the pairing
+        uses the synthetic instance ids.
+    ambiguity_px : with ``pair="instance"``, a detector point is kept only when its nearest
+        obstacle is this much closer [px] than the second nearest.
+
+    Frames whose mask is empty, and samples with fewer than ``min_points`` points, are left
+    out.
+    """
+    from scipy.ndimage import distance_transform_edt
+    from scipy.ndimage import label as cc_label
+
+    from .breakpoints import obstacle_segments
+    from .geometry import project
+
+    if select not in ("detector", "truth"):
+        raise ValueError(f"select: expected 'detector' or 'truth', got {select!r}")
+    if pair not in ("instance", "union"):
+        raise ValueError(f"pair: expected 'instance' or 'union', got {pair!r}")
+    calib = seq.calibration
+    if T_init is None:
+        T_init = calib.T_cam_lidar_coarse if calib.T_cam_lidar_coarse is not None else \
+            calib.T_cam_lidar
+    out = []
+    W, H = calib.width, calib.height
+    for k in (seq.indices if frames is None else frames):
+        if k not in seq.indices:
+            raise ValueError(f"frames: {k} is not a frame of {seq.name}")
+        fr = seq.read_frame(k)
+        if fr.label is None:
+            continue
+        mask = fr.label >= 2
+        if not mask.any():
+            continue
+        if select == "truth":
+            from .lidar_eval import frame_truth
+
+            lab, _, _ = frame_truth(seq, k)
+            pts = fr.points[lab[:, 0] >= 2, :3]
+        else:
+            pts = fr.points[obstacle_segments(fr.points).mask, :3]
+        pts = np.asarray(pts, np.float64)
+        pr = project(pts, calib, T_cam_lidar=T_init)
+        ij = np.clip(np.round(pr.uv).astype(np.int64), 0, [W - 1, H - 1]) if len(pts) else \
+            np.zeros((0, 2), np.int64)
+        # Nearest annotated pixel of each projection (feature transform of the mask).
+        dist, (ri, ci) = distance_transform_edt(~mask, return_indices=True)
+        keep = pr.valid.copy()
+        if select == "detector" and len(pts):
+            keep &= dist[ij[:, 1], ij[:, 0]] <= radius_px
+        if pair == "union":
+            if keep.sum() >= min_points:
+                out.append(CalibSample(points=pts[keep], mask=mask,
+                                       dt=dist.astype(np.float32), index=int(k)))
+            continue
+        if select == "truth":
+            # The synthetic per-point instance ids pair each point with its own obstacle.
+            from ._io import read_uint16_png
+
+            inst_img = read_uint16_png(seq.path / "ground_truth" / "instances"
+                                       / f"{k:010d}.png")
+            inst_pts = lab[lab[:, 0] >= 2, 1].astype(np.int64)
+            for i in np.unique(inst_pts[keep]).tolist():
+                sel = keep & (inst_pts == i)
+                m = inst_img == i
+                if sel.sum() >= min_points and m.any():
+                    out.append(CalibSample(points=pts[sel], mask=m, dt=distance_transform(m),
+                                           index=int(k)))
+            continue
+        comp, n = cc_label(mask)  # 4-connectivity, as the metrics use
+        dts = [distance_transform(comp == c) for c in range(1, n + 1)]
+        if len(pts):
+            d_all = np.stack([d[ij[:, 1], ij[:, 0]] for d in dts], axis=1)
+            order = np.argsort(d_all, axis=1)
+            nearest = order[:, 0]
+            d1 = d_all[np.arange(len(pts)), nearest]
+            d2 = d_all[np.arange(len(pts)), order[:, 1]] if n > 1 else np.full(len(pts),
+                                                                                np.inf)
+            # A point is paired only when one obstacle is clearly the nearest: with a
+            # coarse calibration off by ~15 px, two obstacles closer than that to each
+            # other cannot be told apart.
+            keep &= d2 - d1 >= ambiguity_px
+        for c in range(n):
+            sel = keep & (nearest == c) if len(pts) else keep
+            if sel.sum() >= min_points:
+                out.append(CalibSample(points=pts[sel], mask=comp == c + 1, dt=dts[c],
+                                       index=int(k)))
+    return out
+
+
+def _torch():
+    import torch
+
+    return torch
+
+
+def hausdorff_values(points, dt, K, T, width: int, height: int, z_min: float = 0.5):
+    """Differentiable distance [px] of each projected point to the mask (torch).
+
+    Parameters
+    ----------
+    points : (M, 3) tensor, LiDAR frame; dt : (H, W) tensor distance transform.
+    K : (3, 3) tensor; T : (4, 4) tensor T_cam_lidar (may require grad).
+
+    Returns
+    -------
+    (M,) tensor: bilinear distance transform at the projection; plus the distance to the
+    image for points outside it; the image diagonal plus a forward pull for points behind
+    the camera.
+    """
+    torch = _torch()
+    Xc = points @ T[:3, :3].T + T[:3, 3]
+    z = Xc[:, 2]
+    front = z > z_min
+    zs = torch.where(front, z, torch.ones_like(z))
+    u = K[0, 0] * Xc[:, 0] / zs + K[0, 2]
+    v = K[1, 1] * Xc[:, 1] / zs + K[1, 2]
+    gx = 2.0 * (u + 0.5) / width - 1.0
+    gy = 2.0 * (v + 0.5) / height - 1.0
+    grid = torch.stack([gx, gy], dim=-1)[None, None]
+    sampled = torch.nn.functional.grid_sample(dt[None, None], grid.to(dt.dtype),
+                                              mode="bilinear", padding_mode="border",
+                                              align_corners=False)[0, 0, 0].to(points.dtype)
+    ex = torch.relu(-0.5 - u) + torch.relu(u - (width - 0.5))
+    ey = torch.relu(-0.5 - v) + torch.relu(v - (height - 0.5))
+    outside = torch.sqrt(ex * ex + ey * ey + 1e-12) - 1e-6
+    val = sampled + outside
+    diag = float(np.hypot(width, height))
+    behind = diag + (z_min - z) * K[0, 0]
+    return torch.where(front, val, behind)
+
+
+def _reduce(values, kind: str, beta: float):
+    torch = _torch()
+    if kind == "hard":
+        return values.max()
+    if kind == "mean":
+        return values.mean()
+    # Soft maximum: log-mean-exp lies between the mean and the max, and tends to the max
+    # as beta grows; every point receives some gradient.
+    n = values.numel()
+    return (torch.logsumexp(beta * values, dim=0) - np.log(n)) / beta
+
+
+def hausdorff_loss(samples, K, T, width: int, height: int, kind: str = "hard",
+                   beta: float = 0.5):
+    """Mean over frames of the per-frame reduction (``hard`` = directed Hausdorff) [px].
+
+    ``T`` may be a numpy array (returns a float) or a torch tensor (returns a tensor).
+    """
+    torch = _torch()
+    if kind not in LOSSES:
+        raise ValueError(f"loss: expected one of {LOSSES}, got {kind!r}")
+    as_float = not torch.is_tensor(T)
+    Tt = torch.as_tensor(np.asarray(T) if as_float else T, dtype=torch.float64)
+    Kt = torch.as_tensor(np.asarray(K), dtype=torch.float64)
+    total = 0.0
+    for s in samples:
+        vals = hausdorff_values(torch.as_tensor(s.points, dtype=torch.float64),
+                                torch.as_tensor(s.dt), Kt, Tt, width, height)
+        total = total + _reduce(vals, kind, beta)
+    loss = total / max(len(samples), 1)
+    return float(loss) if as_float else loss
+
+
+def extrinsic_error(T_est, T_true) -> tuple[float, float]:
+    """Rotation error [deg] and translation error [cm] between two T_cam_lidar.
+
+    The translation error is that of the LiDAR origin expressed in the camera frame, the
+    quantity the projection depends on.
+    """
+    E = np.asarray(T_est) @ se3_inverse(T_true)
+    rot = float(np.degrees(np.linalg.norm(so3_log(E[:3, :3]))))
+    trans = float(100 * np.linalg.norm(np.asarray(T_est)[:3, 3] - np.asarray(T_true)[:3, 3]))
+    return rot, trans
+
+
+def perturb(T, rng: np.random.Generator, max_deg: float = 2.0, max_cm: float = 10.0,
+            min_deg: float = 0.0, min_cm: float = 0.0):
+    """A random left perturbation of T: rotation of ``min_deg..max_deg``, translation of
+    ``min_cm..max_cm`` (uniform magnitudes, random directions)."""
+    a = rng.normal(size=3)
+    t = rng.normal(size=3)
+    xi = np.concatenate([t / np.linalg.norm(t) * rng.uniform(min_cm, max_cm) / 100.0,
+                         a / np.linalg.norm(a) * np.radians(rng.uniform(min_deg, max_deg))])
+    return xi_to_matrix(xi) @ np.asarray(T)
+
+
+def _check_samples(samples) -> tuple[list, list[str]]:
+    flags, good = [], []
+    for s in samples:
+        if s.points is None or len(s.points) == 0:
+            flags.append(f"frame {s.index}: no points, skipped")
+            continue
+        if not np.asarray(s.mask).any():
+            flags.append(f"frame {s.index}: empty obstacle mask, skipped")
+            continue
+        if not np.all(np.isfinite(s.points)):
+            flags.append(f"frame {s.index}: non-finite points removed")
+            s = CalibSample(points=s.points[np.all(np.isfinite(s.points), axis=1)],
+                            mask=s.mask, dt=s.dt, index=s.index)
+            if len(s.points) == 0:
+                continue
+        good.append(s)
+    return good, flags
+
+
+def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "smooth",
+                      lr_rot: float = 2e-3, lr_trans: float = 5e-3, max_iters: int = 600,
+                      batch: int = 4, patience: int = 40, min_lr_factor: float = 0.02,
+                      beta: float = 0.5, seed: int = 0, eval_every: int = 10,
+                      select_loss: str | None = None, schedule: str = "rotation-first",
+                      max_rot_deg: float = 5.0, max_trans_m: float = 0.3) -> RefineResult:
+    """Refine ``T_init`` by minimising the Hausdorff projection loss with Adam.
+
+    Parameters
+    ----------
+    samples : list of CalibSample (frames with points and obstacle masks).
+    K : (3, 3) intrinsics; T_init : (4, 4) initial T_cam_lidar (checked rigid).
+    width, height : image size [px].
+    loss : "hard" (the paper's max), "smooth" (default) or "mean" — what Adam minimises.
+    lr_rot, lr_trans : Adam step sizes for omega [rad] and nu [m]. Adam moves each
+        parameter by about ``lr`` per step: the paper's 1e-5 would need ~1,700 steps per
+        degree; here 2e-3 rad (0.11 deg) and 5 mm, halved when the full loss stalls for
+        ``patience`` iterations, down to ``min_lr_factor`` of the start.
+    batch : frames per minibatch (drawn without replacement, seeded).
+    select_loss : the loss used to pick the best iterate and to compare with T_init
+        (default: the same as ``loss``).
+    schedule : ``"rotation-first"`` (default, as the authors' code) — the first half of the
+        iterations moves only the rotation, the second both; ``"joint"`` — both throughout.
+        A translation error of t shifts an obstacle at depth Z by only f t / Z pixels, far
+        less than a rotation error does, so optimising both at once lets translation absorb
+        rotation error.
+    max_rot_deg, max_trans_m : trust region of the correction (a coarse calibration is
+        off by a few degrees and centimetres at most); steps are projected back into it.
+
+    Returns
+    -------
+    RefineResult; its ``T`` never has a higher full loss than ``T_init``. ``flags`` lists
+    skipped frames and unobservable directions (e.g. collinear points: translation along
+    their line cannot be recovered).
+    """
+    torch = _torch()
+    if loss not in LOSSES:
+        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
+    if schedule not in ("rotation-first", "joint"):
+        raise ValueError(f"schedule: expected 'rotation-first' or 'joint', got {schedule!r}")
+    T0 = check_rigid(T_init, "T_init", tol=1e-4)
+    K = np.asarray(K, dtype=np.float64)
+    if K.shape != (3, 3):
+        raise ValueError(f"K: expected shape (3, 3), got {K.shape}")
+    good, flags = _check_samples(list(samples))
+    if not good:
+        raise ValueError("refine_extrinsics: no usable frame (every frame had no points or "
+                         "an empty mask)")
+    for f in flags:
+        warnings.warn(f"refine_extrinsics: {f}", stacklevel=2)
+    allp = np.vstack([s.points for s in good])
+    sv = np.linalg.svd(allp - allp.mean(0), compute_uv=False) if len(allp) > 1 else np.zeros(3)
+    if len(allp) < 3 or sv[1] < 1e-3 * max(sv[0], 1e-12):
+        flags.append("points are collinear (or fewer than 3): translation along their line "
+                     "and rotation about it are unobservable")
+    select_loss = select_loss or loss
+    t_start = time.perf_counter()
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    Kt = torch.as_tensor(K)
+    T0t = torch.as_tensor(T0)
+    pts = [torch.as_tensor(s.points, dtype=torch.float64) for s in good]
+    dts = [torch.as_tensor(s.dt) for s in good]
+    nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.Adam([{"params": [omega], "lr": lr_rot},
+                            {"params": [nu], "lr": lr_trans}])
+    from .geometry import xi_to_matrix_torch
+
+    def current_T():
+        return xi_to_matrix_torch(torch.cat([nu, omega])) @ T0t
+
+    def full_loss(T_np):
+        return hausdorff_loss(good, K, T_np, width, height, select_loss, beta)
+
+    init_loss = full_loss(T0)
+    res = RefineResult(T=T0.copy(), T_init=T0.copy(), initial_loss=init_loss,
+                       final_loss=init_loss, flags=flags)
+    best_loss, best_T = init_loss, T0.copy()
+    since_best = 0
+    order: list[int] = []
+    switch = max_iters // 2 if schedule == "rotation-first" else 0
+    max_rot = np.radians(max_rot_deg)
+    for it in range(1, max_iters + 1):
+        opt.param_groups[1]["lr"] = 0.0 if it <= switch else opt.param_groups[1].get(
+            "lr_on", lr_trans)
+        if len(order) < min(batch, len(good)):
+            order = list(rng.permutation(len(good)))
+        idx = [order.pop() for _ in range(min(batch, len(good)))]
+        T = current_T()
+        total = 0.0
+        for i in idx:
+            total = total + _reduce(hausdorff_values(pts[i], dts[i], Kt, T, width, height),
+                                    loss, beta)
+        batch_loss = total / len(idx)
+        opt.zero_grad()
+        batch_loss.backward()
+        if not (torch.isfinite(nu.grad).all() and torch.isfinite(omega.grad).all()):
+            flags.append(f"iteration {it}: non-finite gradient, stopped")
+            break
+        opt.step()
+        with torch.no_grad():  # project back into the trust region
+            n_w, n_t = float(omega.norm()), float(nu.norm())
+            if n_w > max_rot:
+                omega.mul_(max_rot / n_w)
+            if n_t > max_trans_m:
+                nu.mul_(max_trans_m / n_t)
+        res.history.append(float(batch_loss.detach()))
+        res.params.append(torch.cat([nu, omega]).detach().numpy().copy())
+        if it % eval_every == 0 or it == max_iters:
+            T_np = current_T().detach().numpy()
+            fl = full_loss(T_np)
+            res.full_history.append((it, fl))
+            if fl < best_loss - 1e-6:
+                best_loss, best_T, since_best = fl, T_np.copy(), 0
+            else:
+                since_best += eval_every
+            if since_best >= patience:
+                opt.param_groups[0]["lr"] *= 0.5
+                g1 = opt.param_groups[1]
+                g1["lr_on"] = g1.get("lr_on", lr_trans) * 0.5
+                since_best = 0
+                if opt.param_groups[0]["lr"] < lr_rot * min_lr_factor:
+                    if it <= switch:  # rotation phase done: start the joint phase
+                        switch = it
+                        opt.param_groups[0]["lr"] = lr_rot * 0.25
+                        continue
+                    res.converged = True
+                    break
+    res.iterations = len(res.history)
+    res.T = best_T
+    res.final_loss = best_loss
+    res.seconds = time.perf_counter() - t_start
+    if best_loss >= init_loss:
+        res.flags.append("no improvement over T_init: T_init returned")
+    return res

@@ -1,0 +1,148 @@
+"""Hausdorff refinement of the extrinsics: maps, loss, recovery, bad input."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.distance import directed_hausdorff
+from scipy.spatial.transform import Rotation
+
+from smallobs_lite.calibration import (
+    CalibSample,
+    distance_transform,
+    extrinsic_error,
+    hausdorff_loss,
+    perturb,
+    refine_extrinsics,
+)
+from smallobs_lite.data import T_CAM_LIDAR_AXES
+from smallobs_lite.geometry import project, se3, so3_exp_torch
+
+W, H = 640, 360
+K = np.array([[350.0, 0, 320.0], [0, 350.0, 180.0], [0, 0, 1]])
+
+
+class _Cal:
+    def __init__(self, T):
+        self.K, self.T_cam_lidar, self.width, self.height, self.distortion = K, T, W, H, None
+
+
+def box_scene(T_true, n_boxes=12, seed=0):
+    """Boxes on a ground plane 1.7 m below the LiDAR, 4-30 m ahead; one sample per box:
+    points on the box faces and the box's exact mask in the image."""
+    rng = np.random.default_rng(seed)
+    samples = []
+    for i in range(n_boxes):
+        x = rng.uniform(4, 30)
+        y = rng.uniform(-0.4, 0.4) * x
+        size = rng.uniform(0.2, 0.5, 3)
+        corners = np.array([[x + sx * size[0], y + sy * size[1], -1.7 + sz * size[2]]
+                            for sx in (0, 1) for sy in (-0.5, 0.5) for sz in (0, 1)])
+        pr = project(corners, _Cal(T_true))
+        if not pr.valid.all():
+            continue
+        mask = np.zeros((H, W), np.uint8)
+        hull = cv2.convexHull(np.round(pr.uv).astype(np.int32))
+        cv2.fillConvexPoly(mask, hull, 1)
+        # Points across the front face (x = x) from edge to edge, as two rings crossing
+        # the obstacle would hit it: the first and last returns lie on its edges.
+        ys = y + np.linspace(-0.5, 0.5, 6) * size[1]
+        zs = -1.7 + np.array([0.3, 0.9]) * size[2]
+        pts = np.array([[x, yy, zz] for zz in zs for yy in ys])
+        samples.append(CalibSample(points=pts, mask=mask.astype(bool),
+                                   dt=distance_transform(mask.astype(bool)), index=i))
+    return samples
+
+
+T_TRUE = se3(T_CAM_LIDAR_AXES[:3, :3], [0.05, -0.45, -0.25])
+
+
+def test_rotation_map_matches_scipy_and_has_finite_gradient_at_zero():
+    rng = np.random.default_rng(0)
+    for w in rng.normal(size=(20, 3)):
+        R = so3_exp_torch(torch.tensor(w)).numpy()
+        np.testing.assert_allclose(R, Rotation.from_rotvec(w).as_matrix(), atol=1e-12)
+    w = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    s = box_scene(T_TRUE)
+    from smallobs_lite.geometry import xi_to_matrix_torch
+
+    nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
+    T = xi_to_matrix_torch(torch.cat([nu, w])) @ torch.tensor(perturb(T_TRUE,
+                                                                      np.random.default_rng(1)))
+    loss = hausdorff_loss(s, K, T, W, H, "smooth")
+    loss.backward()
+    assert torch.isfinite(w.grad).all() and torch.isfinite(nu.grad).all()
+    assert w.grad.abs().sum() > 0
+
+
+def test_hard_loss_matches_scipy_directed_hausdorff():
+    samples = box_scene(T_TRUE, seed=3)
+    T = perturb(T_TRUE, np.random.default_rng(2), 2.0, 10.0)
+    checked = 0
+    for s in samples:
+        pr = project(s.points, _Cal(T))
+        assert pr.valid.all()
+        mask_px = np.argwhere(s.mask)[:, ::-1].astype(float)  # (col, row) = (u, v)
+        ref = directed_hausdorff(pr.uv, mask_px)[0]
+        ours = hausdorff_loss([s], K, T, W, H, "hard")
+        # Inside the mask the discrete set (pixel centres) and the interpolated distance
+        # transform differ by up to half a pixel diagonal; the check is where it matters,
+        # for points that miss the obstacle.
+        if ref > 1.0:
+            assert abs(ours - ref) <= 0.5, (ours, ref)
+            checked += 1
+    assert checked >= 3
+
+
+def test_recovers_a_known_rotation_perturbation():
+    """Rotation is recovered to about 0.1 deg; translation is not better than it started:
+    with obstacle masks several pixels wide, a translation error of t moves far points by
+    only f t / Z pixels and the loss is already zero (see the issue's closing note)."""
+    samples = box_scene(T_TRUE, n_boxes=16, seed=5)
+    before, after = [], []
+    for seed in range(3):
+        T0 = perturb(T_TRUE, np.random.default_rng(10 + seed), 2.0, 10.0, min_deg=1.0,
+                     min_cm=3.0)
+        res = refine_extrinsics(samples, K, T0, W, H, loss="hard", max_iters=800, seed=seed)
+        assert res.final_loss <= res.initial_loss / 5
+        before.append(extrinsic_error(T0, T_TRUE))
+        after.append(extrinsic_error(res.T, T_TRUE))
+    rot_b, trans_b = np.median(np.array(before), axis=0)
+    rot_a, trans_a = np.median(np.array(after), axis=0)
+    assert rot_b > 0.8 and rot_a <= 0.2, (before, after)
+    assert trans_a <= trans_b + 3.0
+
+
+def test_never_worse_than_the_start_and_bad_inputs():
+    samples = box_scene(T_TRUE, seed=7)
+    res = refine_extrinsics(samples, K, T_TRUE, W, H, max_iters=60)
+    assert res.final_loss <= res.initial_loss
+    assert np.isfinite(res.T).all()
+    with pytest.raises(ValueError, match="T_init"):
+        refine_extrinsics(samples, K, np.diag([1.1, 1, 1, 1]), W, H)
+    empty = CalibSample(points=np.zeros((0, 3)), mask=samples[0].mask, dt=samples[0].dt)
+    with pytest.raises(ValueError, match="no usable frame"):
+        refine_extrinsics([empty], K, T_TRUE, W, H)
+    with pytest.warns(UserWarning, match="no points"):
+        refine_extrinsics(samples[:2] + [empty], K, T_TRUE, W, H, max_iters=20)
+    with pytest.raises(ValueError, match="empty"):
+        distance_transform(np.zeros((4, 4), bool))
+    line = np.stack([np.linspace(8, 20, 10), np.zeros(10), np.full(10, -1.5)], 1)
+    col = CalibSample(points=line, mask=samples[0].mask, dt=samples[0].dt)
+    res = refine_extrinsics([col], K, T_TRUE, W, H, max_iters=20)
+    assert any("collinear" in f for f in res.flags)
+    assert np.isfinite(res.T).all() and res.final_loss <= res.initial_loss
+    with pytest.raises(ValueError, match="loss"):
+        refine_extrinsics(samples, K, T_TRUE, W, H, loss="median")
+
+
+def test_points_outside_and_behind_are_penalised():
+    s = box_scene(T_TRUE, seed=9)[:1]
+    behind = CalibSample(points=np.array([[-5.0, 0.0, 0.0]]), mask=s[0].mask, dt=s[0].dt)
+    outside = CalibSample(points=np.array([[5.0, 20.0, 0.0]]), mask=s[0].mask, dt=s[0].dt)
+    diag = np.hypot(W, H)
+    assert hausdorff_loss([behind], K, T_TRUE, W, H, "hard") > diag
+    far_out = hausdorff_loss([outside], K, T_TRUE, W, H, "hard")
+    assert far_out > float(s[0].dt.max()) * 0.5
