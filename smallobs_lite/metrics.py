@@ -1,0 +1,148 @@
+"""The paper's segmentation metrics (§V-A): IDR, iFDR, PDR and 3-class mIoU.
+
+Classes are 0 off-road, 1 road, 2 small obstacle (label values 2-9 are merged into 2).
+
+* **Instances** are the connected components (4-connectivity, as the authors' code) of the
+  ground-truth obstacle mask. An instance is **detected** when at least 20 % of its pixels
+  are predicted obstacle.
+* **IDR** (instance detection rate) = detected instances / all instances. The paper defines
+  it over the whole dataset (``idr``); the authors' code averages per-frame ratios over the
+  frames that have instances (``idr_per_frame``). Both are reported, labelled.
+* **iFDR** (instance false detection rate) = predicted obstacle components that overlap no
+  ground-truth obstacle pixel / all predicted obstacle components. ``restrict_to_road=True``
+  reproduces the authors' variant, which first discards predicted obstacle pixels whose
+  label is off-road.
+* **PDR** (pixel detection rate) = obstacle pixel recall.
+* **mIoU** = mean over the 3 classes of IoU from the confusion matrix.
+
+Explained in ``notebooks/07_evaluation_and_ablations.ipynb`` (issue 7, in progress).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["to_three_classes", "obstacle_instances", "SegmentationMetrics", "frame_counts"]
+
+_FOUR = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]])
+
+
+def to_three_classes(label: np.ndarray, source: str = "label") -> np.ndarray:
+    """Merge label values 2-9 into 2; raise ``ValueError`` for values above 9."""
+    lab = np.asarray(label)
+    if lab.size and int(lab.max()) > 9:
+        raise ValueError(f"{source}: label values must be 0-9, found {int(lab.max())}")
+    return np.minimum(lab, 2).astype(np.uint8)
+
+
+def obstacle_instances(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """Connected components (4-connectivity) of a boolean mask: (ids image, count)."""
+    from scipy.ndimage import label as cc_label
+
+    ids, n = cc_label(np.asarray(mask, dtype=bool), structure=_FOUR)
+    return ids, int(n)
+
+
+def frame_counts(pred: np.ndarray, label: np.ndarray, restrict_to_road: bool = False,
+                 min_overlap: float = 0.2, instance_distance=None) -> dict:
+    """Counts of one frame (see :class:`SegmentationMetrics` for the definitions)."""
+    p = to_three_classes(pred, "prediction")
+    g = to_three_classes(label, "label")
+    if p.shape != g.shape:
+        raise ValueError(f"prediction {p.shape} and label {g.shape} differ in size")
+    conf = np.bincount(g.ravel().astype(np.int64) * 3 + p.ravel(), minlength=9).reshape(3, 3)
+    gt_ob = g == 2
+    pr_ob = p == 2
+    ids, n = obstacle_instances(gt_ob)
+    detected = []
+    if n:
+        sizes = np.bincount(ids.ravel(), minlength=n + 1)[1:]
+        hits = np.bincount(ids[pr_ob], minlength=n + 1)[1:]
+        detected = (hits >= min_overlap * sizes).tolist()
+    band = []
+    if instance_distance is not None and n:
+        band = [float(instance_distance(ids == i + 1)) for i in range(n)]
+    pr_used = pr_ob & (g >= 1) if restrict_to_road else pr_ob
+    pids, m = obstacle_instances(pr_used)
+    false = 0
+    if m:
+        overlap = np.bincount(pids[gt_ob], minlength=m + 1)[1:]
+        false = int((overlap == 0).sum())
+    return {"confusion": conf, "instances": n, "detected": int(sum(detected)),
+            "detected_flags": detected, "distances": band, "pred_components": m,
+            "false_components": false, "gt_pixels": int(gt_ob.sum()),
+            "tp_pixels": int((gt_ob & pr_ob).sum())}
+
+
+@dataclass
+class SegmentationMetrics:
+    """Accumulate frames with :meth:`add`, read the metrics with :meth:`result`.
+
+    Parameters
+    ----------
+    restrict_to_road : the authors' iFDR variant (see the module docstring).
+    bands : distance bands [m] for IDR by distance; frames added with
+        ``instance_distance`` contribute to them.
+    """
+
+    restrict_to_road: bool = False
+    bands: tuple = tuple((lo, lo + 10) for lo in range(0, 60, 10))
+    confusion: np.ndarray = field(default_factory=lambda: np.zeros((3, 3), np.int64))
+    instances: int = 0
+    detected: int = 0
+    pred_components: int = 0
+    false_components: int = 0
+    gt_pixels: int = 0
+    tp_pixels: int = 0
+    frame_idr: list = field(default_factory=list)
+    band_counts: np.ndarray | None = None
+
+    def add(self, pred: np.ndarray, label: np.ndarray, instance_distance=None) -> dict:
+        """Add one frame. ``instance_distance(mask) -> metres`` gives a ground-truth
+        instance's distance (e.g. from the synthetic ground truth) for IDR by band."""
+        c = frame_counts(pred, label, self.restrict_to_road, instance_distance=instance_distance)
+        self.confusion += c["confusion"]
+        self.instances += c["instances"]
+        self.detected += c["detected"]
+        self.pred_components += c["pred_components"]
+        self.false_components += c["false_components"]
+        self.gt_pixels += c["gt_pixels"]
+        self.tp_pixels += c["tp_pixels"]
+        if c["instances"]:
+            self.frame_idr.append(c["detected"] / c["instances"])
+        if self.band_counts is None:
+            self.band_counts = np.zeros((len(self.bands), 2), np.int64)
+        for d, det in zip(c["distances"], c["detected_flags"], strict=False):
+            for b, (lo, hi) in enumerate(self.bands):
+                if lo <= d < hi:
+                    self.band_counts[b] += [1, det]
+        return c
+
+    def result(self) -> dict:
+        """IDR (dataset-wide and per-frame mean), iFDR, PDR, per-class IoU and mIoU."""
+        conf = self.confusion.astype(np.float64)
+        inter = np.diag(conf)
+        union = conf.sum(0) + conf.sum(1) - inter
+        iou = np.where(union > 0, inter / np.maximum(union, 1), np.nan)
+        nan = float("nan")
+        out = {
+            "idr": self.detected / self.instances if self.instances else nan,
+            "idr_per_frame": float(np.mean(self.frame_idr)) if self.frame_idr else nan,
+            "ifdr": self.false_components / self.pred_components if self.pred_components else
+            0.0,
+            "pdr": self.tp_pixels / self.gt_pixels if self.gt_pixels else nan,
+            "iou": {"off-road": float(iou[0]), "road": float(iou[1]),
+                    "obstacle": float(iou[2])},
+            "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else nan,
+            "instances": self.instances, "detected": self.detected,
+            "ifdr_variant": "authors (road+obstacle pixels only)" if self.restrict_to_road
+            else "paper (all pixels)",
+        }
+        if self.band_counts is not None:
+            out["idr_by_band"] = [
+                {"band": f"{lo}-{hi} m", "instances": int(n), "detected": int(d),
+                 "idr": d / n if n else nan}
+                for (lo, hi), (n, d) in zip(self.bands, self.band_counts.tolist(), strict=True)]
+        return out
