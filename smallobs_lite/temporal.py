@@ -45,6 +45,7 @@ __all__ = [
     "TemporalAggregator",
     "ForwardProjector",
     "lidar_rois",
+    "TemporalMap",
     "evaluate_temporal",
 ]
 
@@ -323,26 +324,37 @@ class ForwardProjector:
 # --------------------------------------------------------------------------- evaluation
 
 
-class _PerSequence:
-    """Adapter for coverage_by_band: a stateful map builder that resets per sequence."""
+class TemporalMap:
+    """A stateful map builder ``(frame, sequence) -> confidence map`` for
+    :func:`smallobs_lite.coverage.coverage_by_band`: frames must come in order; the state
+    resets when the sequence changes.
 
-    def __init__(self, make, sigma: float, pose_source: str):
-        self.make, self.sigma, self.pose_source = make, sigma, pose_source
+    Parameters
+    ----------
+    kind : "current" (this scan only), "forward" (:class:`ForwardProjector`) or
+        "aggregation" (:class:`TemporalAggregator`).
+    history, sigma : past frames used; Gaussian of the LiDAR map [px].
+    poses : "odometry" (the sequence's odometry files) or "true" (synthetic ground-truth
+        poses, an upper bound; forward projection only makes sense with it as a reference).
+    **kw : passed to the aggregator or projector (e.g. ``half=12``, ``threshold=0.95``).
+
+    The LiDAR stage is the label-free geometric detector (:func:`obstacle_segments`).
+    """
+
+    def __init__(self, kind: str = "aggregation", history: int = 4, sigma: float = 5.0,
+                 poses: str = "odometry", **kw):
+        if kind not in ("current", "forward", "aggregation"):
+            raise ValueError(f"kind: expected 'current', 'forward' or 'aggregation', got "
+                             f"{kind!r}")
+        if poses not in ("odometry", "true"):
+            raise ValueError(f"poses: expected 'odometry' or 'true', got {poses!r}")
+        self.kind, self.history, self.sigma, self.poses, self.kw = kind, history, sigma, \
+            poses, kw
         self.seq_path = None
         self.state = None
-        self.cache: dict = {}
 
-    def lidar(self, frame, seq):
-        key = (str(seq.path), frame.index)
-        if key not in self.cache:
-            seg = obstacle_segments(frame.points)
-            pts = frame.points[seg.mask]
-            cm = confidence_map(pts, seq.calibration, sigma=self.sigma)
-            self.cache = {key: (seg, pts, cm)}
-        return self.cache[key]
-
-    def pose(self, frame, seq):
-        if self.pose_source == "odometry":
+    def _pose(self, frame, seq):
+        if self.poses == "odometry":
             return frame.pose
         from ._io import load_npy
         from .geometry import pose_from_odometry
@@ -350,11 +362,24 @@ class _PerSequence:
         p = seq.path / "ground_truth" / "poses" / f"{frame.index:010d}.npy"
         return pose_from_odometry(load_npy(p)) if p.is_file() else None
 
-    def __call__(self, frame, seq):
+    def __call__(self, frame, seq) -> np.ndarray:
         if self.seq_path != seq.path:
-            self.seq_path, self.state = seq.path, self.make(seq)
-        seg, pts, cm = self.lidar(frame, seq)
-        return self.run(self.state, frame, seq, seg, pts, cm)
+            self.seq_path = seq.path
+            if self.kind == "forward":
+                self.state = ForwardProjector(seq.calibration, self.history, self.sigma,
+                                              **self.kw)
+            elif self.kind == "aggregation":
+                self.state = TemporalAggregator(seq.calibration, self.history, **self.kw)
+        seg = obstacle_segments(frame.points)
+        pts = frame.points[seg.mask]
+        cm = confidence_map(pts, seq.calibration, sigma=self.sigma)
+        if self.kind == "current":
+            return cm
+        pose = self._pose(frame, seq)
+        if self.kind == "forward":
+            return self.state.step(cm, pts, pose, frame.index)
+        return self.state.step(frame.image, cm, lidar_rois(frame.points, seg, seq.calibration),
+                               pose, frame.index, pts)
 
 
 def evaluate_temporal(sequences, history: int = 4, sigma: float = 5.0, threshold: float = 0.9,
@@ -373,25 +398,9 @@ def evaluate_temporal(sequences, history: int = 4, sigma: float = 5.0, threshold
     from .synth.stats import DISTANCE_BANDS
 
     seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
-
-    def current():
-        a = _PerSequence(lambda s: None, sigma, "odometry")
-        a.run = lambda st, fr, s, seg, pts, cm: cm
-        return a
-
-    def forward(source):
-        a = _PerSequence(lambda s: ForwardProjector(s.calibration, history, sigma), sigma,
-                         source)
-        a.run = lambda st, fr, s, seg, pts, cm: st.step(cm, pts, a.pose(fr, s), fr.index)
-        return a
-
-    def aggregation():
-        a = _PerSequence(lambda s: TemporalAggregator(s.calibration, history,
-                                                      threshold=threshold), sigma, "odometry")
-        a.run = lambda st, fr, s, seg, pts, cm: st.step(
-            fr.image, cm, lidar_rois(fr.points, seg, s.calibration), fr.pose, fr.index, pts)
-        return a
-
-    maps = {"current scan only": current(), "forward (odometry)": forward("odometry"),
-            "forward (true poses)": forward("true"), "temporal aggregation": aggregation()}
+    maps = {"current scan only": TemporalMap("current", history, sigma),
+            "forward (odometry)": TemporalMap("forward", history, sigma),
+            "forward (true poses)": TemporalMap("forward", history, sigma, poses="true"),
+            "temporal aggregation": TemporalMap("aggregation", history, sigma,
+                                                threshold=threshold)}
     return coverage_by_band(seqs, maps, bands or DISTANCE_BANDS)
