@@ -85,6 +85,10 @@ fi
 cd "$ROOT"
 case "$MODE" in
   env) say "environment ready: $VENV" ;;
-  lab) exec "$VENV/bin/jupyter" lab --notebook-dir="$ROOT/notebooks" "$@" ;;
+  lab)
+    extra=()
+    # JupyterLab refuses to start as root (containers, cloud machines) without this flag.
+    [ "$(id -u)" = 0 ] && extra+=(--allow-root)
+    exec "$VENV/bin/jupyter" lab --notebook-dir="$ROOT/notebooks" "${extra[@]}" "$@" ;;
   test) exec "$VPY" -m pytest "$@" ;;
 esac
