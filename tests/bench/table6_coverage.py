@@ -1,0 +1,57 @@
+"""The paper's Table 6 at the LiDAR level: confidence-map coverage with coarse vs refined
+extrinsics, sigma 5 and 7 px, on the sample test split.
+
+Each test sequence is refined on the first half of its frames (detector points near the
+annotated obstacles, as the paper) and scored on the second half, so the frames that
+calibrate are never the frames that are scored.
+
+    python tests/bench/table6_coverage.py [--select detector|truth]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from smallobs_lite.breakpoints import obstacle_segments
+from smallobs_lite.calibration import extrinsic_error, make_samples, refine_extrinsics
+from smallobs_lite.confidence import confidence_map
+from smallobs_lite.coverage import coverage_by_band, format_coverage
+from smallobs_lite.data import load_sequence, load_split
+from smallobs_lite.datasets import samples_root
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--select", default="detector", choices=["detector", "truth"])
+    args = ap.parse_args()
+    halves, refined = [], {}
+    for path in load_split(samples_root(), "test"):
+        seq = load_sequence(path)
+        c = seq.calibration
+        half = len(seq) // 2
+        samples = make_samples(seq, frames=seq.indices[:half], select=args.select)
+        res = refine_extrinsics(samples, c.K, c.T_cam_lidar_coarse, c.width, c.height)
+        refined[seq.name] = res.T
+        b = extrinsic_error(c.T_cam_lidar_coarse, c.T_cam_lidar)
+        a = extrinsic_error(res.T, c.T_cam_lidar)
+        print(f"{seq.name}: refined on frames {seq.indices[:half]} ({len(samples)} obstacles): "
+              f"{b[0]:.2f} deg / {b[1]:.1f} cm -> {a[0]:.2f} deg / {a[1]:.1f} cm")
+        halves.append(seq[half:])
+
+    def build(which, sigma):
+        def fn(frame, seq):
+            T = {"coarse": seq.calibration.T_cam_lidar_coarse, "refined": refined[seq.name],
+                 "true": seq.calibration.T_cam_lidar}[which]
+            pts = frame.points[obstacle_segments(frame.points).mask]
+            return confidence_map(pts, seq.calibration, sigma=sigma, T_cam_lidar=T)
+
+        return fn
+
+    maps = {f"{w}, sigma {s}": build(w, float(s)) for w in ("coarse", "refined", "true")
+            for s in (5, 7)}
+    print(format_coverage(coverage_by_band(halves, maps)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
