@@ -69,6 +69,8 @@ if [ "$(cat "$STAMP" 2>/dev/null || true)" != "$WANT" ] || ! "$VPY" -c 'import s
   "${PIP[@]}" -r "$ROOT/environment.txt" || die "pip could not install environment.txt"
   # Editable install: notebooks import the package from any working directory.
   "${PIP[@]}" --no-deps -e "$ROOT" || die "pip could not install the smallobs_lite package"
+  "$VPY" -c 'import smallobs_lite.environment as e; e.configure_jupyterlab()' \
+    || die "could not write the JupyterLab settings into $VENV"
   echo "$WANT" > "$STAMP"
   say "environment ready in $(( $(date +%s) - start )) s ($(du -sh "$VENV" 2>/dev/null | cut -f1))"
 fi
@@ -80,6 +82,13 @@ if ! "$VPY" -c 'import smallobs_lite; smallobs_lite.import_open3d()' >/dev/null 
   apt_install libusb-1.0-0 || true
   "$VPY" -c 'import smallobs_lite; smallobs_lite.import_open3d()' \
     || die "Open3D cannot load. Fix: sudo apt-get install -y libusb-1.0-0"
+fi
+
+# 4. The browser test drives Debian's chromium (never a downloaded browser): install it
+#    when we can; without it that one test fails and names the command.
+if [ "$MODE" = test ] && ! command -v chromium >/dev/null 2>&1; then
+  say "installing Debian's chromium for the browser test"
+  apt_install chromium || say "could not install chromium: sudo apt-get install -y chromium"
 fi
 
 cd "$ROOT"

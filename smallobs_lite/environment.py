@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["REQUIRED", "import_open3d", "versions", "torch_device", "setup", "SetupReport"]
+__all__ = ["REQUIRED", "import_open3d", "versions", "torch_device", "setup", "SetupReport",
+           "configure_jupyterlab"]
 
 #: Minimum versions the course is tested against (see environment.txt).
 REQUIRED = {
@@ -185,3 +186,40 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
     if problems and strict:
         raise RuntimeError("environment check failed:\n" + "\n".join(problems))
     return report
+
+
+def configure_jupyterlab(prefix: str | None = None) -> list[str]:
+    """Quiet JupyterLab's start-up dialogs in this environment (called by setup.sh).
+
+    Open3D depends on dash, whose old-style lab extension makes JupyterLab open a "Build
+    Recommended" dialog over the course at every start; the news prompt is a second one.
+    Writes ``etc/jupyter/labconfig/page_config.json`` (no build check) and
+    ``share/jupyter/lab/settings/overrides.json`` (no news, no update check) under the
+    environment's prefix. Returns the files written. Idempotent.
+    """
+    import json
+    import sys
+    from pathlib import Path
+
+    root = Path(prefix or sys.prefix)
+    files = {
+        root / "etc" / "jupyter" / "labconfig" / "page_config.json":
+            {"buildCheck": False, "buildAvailable": False},
+        root / "share" / "jupyter" / "lab" / "settings" / "overrides.json":
+            {"@jupyterlab/apputils-extension:notification": {"fetchNews": "false",
+                                                             "checkForUpdates": False}},
+    }
+    written = []
+    for path, content in files.items():
+        current = {}
+        if path.is_file():
+            try:
+                current = json.loads(path.read_text())
+            except json.JSONDecodeError:
+                current = {}
+        merged = {**current, **content}
+        if merged != current or not path.is_file():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(merged, indent=2) + "\n")
+            written.append(str(path))
+    return written
