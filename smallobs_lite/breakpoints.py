@@ -531,9 +531,10 @@ def road_mask(points, rs: RingScan | None = None, road="auto", max_span_deg: flo
     max_az = np.radians(max_azimuth_deg)
     if plane is None:
         plane = ground_plane(P)
-    left, right, found = _curb_bounds(rs, P, plane, max_span, max_az)
-    r_of = np.searchsorted(rs.ring_ids, rs.ring)
-    between_curbs = (rs.azimuth >= right[r_of]) & (rs.azimuth <= left[r_of])
+    if road in ("curbs", "auto"):
+        left, right, found = _curb_bounds(rs, P, plane, max_span, max_az)
+        r_of = np.searchsorted(rs.ring_ids, rs.ring)
+        between_curbs = (rs.azimuth >= right[r_of]) & (rs.azimuth <= left[r_of])
     if road == "curbs":
         pos_road = between_curbs
     else:
@@ -618,10 +619,11 @@ def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: floa
     P = np.asarray(points)
     if rs is None:
         rs = ring_scan(P, d_th, theta_deg, gap_factor, suppress_echoes)
-    needs_plane = max_height is not None or (isinstance(road, str) and road in ("auto",
-                                                                               "ground"))
-    if plane is None and needs_plane and road_flags is None or (
-            plane is None and max_height is not None):
+    # The ground plane serves the height gate and the label-free road estimates; fit it
+    # once here so that road_mask reuses it.
+    road_needs_plane = road_flags is None and isinstance(road, str) and road in (
+        "auto", "ground", "curbs")
+    if plane is None and (max_height is not None or road_needs_plane):
         plane = ground_plane(P)
     on_road = road_flags if road_flags is not None else road_mask(
         P, rs, road, max_span_deg, label=label, calib=calib, plane=plane)

@@ -83,8 +83,7 @@ def lidar_rois(points: np.ndarray, segments, calib: Calibration, T_cam_lidar=Non
     if len(segments) == 0:
         return rois
     P = np.asarray(points, dtype=np.float64)
-    # Segment membership from first..last rows is awkward; use the mask's points grouped
-    # by ring and proximity: the centroid of each segment's first and last point.
+    # A segment's centre: midway between its first and last return (both on the obstacle).
     centres = (P[segments.first, :3] + P[segments.last, :3]) / 2.0
     pr = project(centres, calib, T_cam_lidar=T_cam_lidar)
     for c, uv, ok in zip(centres, pr.uv, pr.valid, strict=True):
