@@ -1,0 +1,101 @@
+"""Network inputs for the segmenter: RGB, RGB + confidence map, RGB + temporally propagated
+confidence map — all built by the project's own label-free LiDAR stage.
+
+The labels only become the training targets (and, for evaluation, the scores): no
+ground-truth road mask or obstacle mask ever enters an input (the authors' scripts leaked
+them into their confidence maps).
+
+Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb`` (issue 7, in progress).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .metrics import to_three_classes
+
+__all__ = ["INPUTS", "SegmentationSet", "build_set", "downscale_max"]
+
+#: The input configurations of the paper's Table 1.
+INPUTS = ("rgb", "rgb+cm", "rgb+cm+tp")
+
+
+def downscale_max(cmap: np.ndarray, factor: int) -> np.ndarray:
+    """Max-pool a confidence map by an integer factor (one-pixel anchors survive)."""
+    h, w = (cmap.shape[0] // factor) * factor, (cmap.shape[1] // factor) * factor
+    return cmap[:h, :w].reshape(h // factor, factor, w // factor, factor).max(axis=(1, 3))
+
+
+@dataclass
+class SegmentationSet:
+    """Inputs and targets of a split at training resolution.
+
+    Attributes
+    ----------
+    x : (N, C, h, w) float32 in [0, 1] (C = 3 for rgb, 4 otherwise).
+    y : (N, h, w) int64 in {0, 1, 2}.
+    frames : list of (sequence name, frame number).
+    input : the configuration (one of :data:`INPUTS`).
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    frames: list
+    input: str
+
+    def __len__(self) -> int:
+        return int(self.x.shape[0])
+
+
+def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 5.0,
+              progress: bool = False) -> SegmentationSet:
+    """Build the inputs of every labelled frame of ``sequences`` (frames in order).
+
+    Parameters
+    ----------
+    sequences : Sequences or folders.
+    input : "rgb", "rgb+cm" (current-scan confidence map) or "rgb+cm+tp" (with temporal
+        aggregation over the last 4 frames, :class:`smallobs_lite.temporal.TemporalMap`).
+    factor : downscaling factor (4: 1280x720 -> 320x180).
+    sigma : Gaussian of the maps [px at full resolution].
+    """
+    import cv2
+
+    from .data import Sequence, load_sequence
+    from .temporal import TemporalMap
+
+    if input not in INPUTS:
+        raise ValueError(f"--input: expected one of {', '.join(INPUTS)}, got {input!r}")
+    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    if not seqs:
+        raise ValueError("build_set: the split has no sequences")
+    kind = {"rgb+cm": "current", "rgb+cm+tp": "aggregation"}.get(input)
+    xs, ys, frames = [], [], []
+    it = [(s, k) for s in seqs for k in s.indices]
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, desc=f"inputs {input}", unit="frame")
+    maps = TemporalMap(kind, sigma=sigma) if kind else None
+    for seq, k in it:
+        fr = seq.read_frame(k)
+        cm = maps(fr, seq) if maps is not None else None  # in order: the history is kept
+        if fr.label is None:
+            continue
+        H, W = fr.image.shape[:2]
+        size = (W // factor, H // factor)
+        img = cv2.resize(fr.image, size, interpolation=cv2.INTER_AREA).astype(np.float32) / 255
+        chans = [img.transpose(2, 0, 1)]
+        if cm is not None:
+            chans.append(downscale_max(cm, factor)[None].astype(np.float32))
+        lab = to_three_classes(fr.label, str(seq.path / "labels" / f"{k:010d}.png"))
+        # An obstacle pixel anywhere in a block marks the block as obstacle (max-pooling the
+        # class ids 0 < 1 < 2): small obstacles do not vanish at low resolution.
+        ys.append(downscale_max(lab, factor).astype(np.int64))
+        xs.append(np.concatenate(chans, axis=0))
+        frames.append((seq.name, int(k)))
+    if not xs:
+        raise ValueError("build_set: no labelled frame in the given sequences")
+    return SegmentationSet(x=np.stack(xs), y=np.stack(ys), frames=frames, input=input)

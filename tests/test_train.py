@@ -1,0 +1,43 @@
+"""The segmenter's inputs and a short training run on the sample data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smallobs_lite.data import load_split
+from smallobs_lite.datasets import samples_root
+from smallobs_lite.segdata import build_set, downscale_max
+from smallobs_lite.train import evaluate_set, train_segmenter
+
+
+def test_downscale_keeps_single_pixel_anchors():
+    m = np.zeros((8, 8), np.float32)
+    m[5, 2] = 1.0
+    assert downscale_max(m, 4)[1, 0] == 1.0 and downscale_max(m, 4).sum() == 1.0
+
+
+def test_inputs_are_label_free_and_shaped():
+    train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
+    assert train.x.shape[1:] == (4, 90, 160) and train.y.shape[1:] == (90, 160)
+    assert set(np.unique(train.y).tolist()) <= {0, 1, 2} and 0 <= train.x.min()
+    assert train.x.max() <= 1.0
+    rgb = build_set(load_split(samples_root(), "train"), "rgb", factor=8)
+    assert rgb.x.shape[1] == 3
+    np.testing.assert_array_equal(rgb.x, train.x[:, :3])
+    with pytest.raises(ValueError, match="--input"):
+        build_set(load_split(samples_root(), "train"), "rgb+depth")
+
+
+def test_short_training_run_selects_on_validation():
+    train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
+    val = build_set(load_split(samples_root(), "val"), "rgb+cm", factor=8)
+    model, hist = train_segmenter(train, val, iters=30, batch=4, eval_every=10,
+                                  widths=(8, 16, 16, 16), device="cpu")
+    assert np.mean(hist["loss"][-5:]) < np.mean(hist["loss"][:5])
+    assert [i for i, _ in hist["val"]] == [10, 20, 30]
+    assert hist["best_iteration"] in (10, 20, 30)
+    r = evaluate_set(model, val)
+    assert {"idr", "ifdr", "pdr", "miou"} <= set(r)
+    with pytest.raises(ValueError, match="differ"):
+        train_segmenter(train, build_set(load_split(samples_root(), "val"), "rgb", factor=8))
