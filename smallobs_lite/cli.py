@@ -112,6 +112,96 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _data_root(text: str):
+    from pathlib import Path
+
+    from .datasets import course_data, samples_root
+
+    if text == "samples":
+        return samples_root()
+    if text == "course":
+        return course_data()
+    root = Path(text).expanduser().resolve()
+    if not root.is_dir():
+        raise FileNotFoundError(f"--data {root}: folder not found")
+    return root
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from ._io import atomic_write_bytes
+    from .data import load_split
+    from .model import save_checkpoint
+    from .segdata import build_set
+    from .train import train_segmenter
+
+    out = Path(args.out).expanduser().resolve()
+    if (out / "model.pt").exists() and not args.overwrite:
+        raise FileExistsError(f"--out {out}: holds a model already (pass --overwrite)")
+    root = _data_root(args.data)
+    train = build_set(load_split(root, "train"), args.input, args.factor, progress=True)
+    val = build_set(load_split(root, "val"), args.input, args.factor, progress=True)
+    model, hist = train_segmenter(train, val, iters=args.iters, batch=args.batch, lr=args.lr,
+                                  seed=args.seed, eval_every=args.eval_every, progress=True)
+    config = {"input": args.input, "factor": args.factor, "data": str(root),
+              "seed": args.seed, "iters": args.iters, "batch": args.batch, "lr": args.lr,
+              "best_iteration": hist["best_iteration"]}
+    save_checkpoint(out / "model.pt", model, config)
+    record = {"config": config, "loss": hist["loss"], "seconds": hist["seconds"],
+              "val": [{"iteration": i, **{k: v for k, v in r.items() if k != "iou"},
+                       "iou": r["iou"]} for i, r in hist["val"]]}
+    atomic_write_bytes(out / "history.json", (json.dumps(record, indent=1) + "\n").encode())
+    best = dict(hist["val"])[hist["best_iteration"]]
+    print(f"trained {args.input} in {hist['seconds']:.0f} s; best validation IDR "
+          f"{best['idr']:.3f} at iteration {hist['best_iteration']} -> {out / 'model.pt'}")
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    import cv2
+
+    from ._io import atomic_write_bytes, encode_image
+    from .data import load_split
+    from .metrics import SegmentationMetrics
+    from .model import load_checkpoint
+    from .segdata import build_set
+    from .train import predict
+
+    run = Path(args.run).expanduser().resolve()
+    model, cfg = load_checkpoint(run / "model.pt")
+    root = _data_root(args.data) if args.data else Path(cfg["data"])
+    seqs = load_split(root, args.split)
+    data = build_set(seqs, cfg["input"], cfg["factor"], progress=True)
+    preds = predict(model, data.x)
+    by_name = {p.name: p for p in seqs}
+    metrics = SegmentationMetrics()
+    save = Path(args.save_predictions).expanduser().resolve() if args.save_predictions else None
+    from .data import load_sequence
+
+    cache: dict = {}
+    for (name, k), p in zip(data.frames, preds, strict=True):
+        seq = cache.setdefault(name, load_sequence(by_name[name]))
+        label = seq.read_frame(k).label
+        full = cv2.resize(p, (label.shape[1], label.shape[0]), interpolation=cv2.INTER_NEAREST)
+        metrics.add(full, label)  # scored at full resolution against the real labels
+        if save is not None:
+            atomic_write_bytes(save / name / f"{k:010d}.png", encode_image(full))
+    res = metrics.result()
+    res.update({"split": args.split, "input": cfg["input"], "frames": len(data),
+                "data": str(root), "resolution": "full (predictions upsampled, nearest)"})
+    out = run / f"metrics_{args.split}.json"
+    atomic_write_bytes(out, (json.dumps(res, indent=1) + "\n").encode())
+    print(f"{cfg['input']} on {args.split} ({len(data)} frames): IDR {res['idr']:.3f} "
+          f"(per-frame {res['idr_per_frame']:.3f}), iFDR {res['ifdr']:.3f}, PDR "
+          f"{res['pdr']:.3f}, mIoU {res['miou']:.3f} -> {out}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
@@ -158,6 +248,28 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--init", default="coarse", choices=["coarse", "current"],
                     help="start from T_cam_lidar_coarse (default) or T_cam_lidar")
     sp.set_defaults(func=_cmd_calibrate)
+
+    sp = sub.add_parser("train", help="train the compact segmenter (model selection on val)")
+    sp.add_argument("--input", default="rgb+cm+tp", choices=["rgb", "rgb+cm", "rgb+cm+tp"])
+    sp.add_argument("--data", default="course", help="dataset root with train/ val/, or "
+                    "'course' (generated on first use) or 'samples'")
+    sp.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
+    sp.add_argument("--iters", type=int, default=2000)
+    sp.add_argument("--batch", type=int, default=6)
+    sp.add_argument("--lr", type=float, default=2e-3)
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--factor", type=int, default=4, help="downscaling (4: 320x180)")
+    sp.add_argument("--eval-every", type=int, default=100)
+    sp.add_argument("--overwrite", action="store_true")
+    sp.set_defaults(func=_cmd_train)
+
+    sp = sub.add_parser("evaluate", help="evaluate a trained run on a split (full resolution)")
+    sp.add_argument("run", help="run folder written by 'train'")
+    sp.add_argument("--split", default="test", choices=["train", "val", "test"])
+    sp.add_argument("--data", default=None, help="dataset root (default: the training one)")
+    sp.add_argument("--save-predictions", default=None,
+                    help="write one PNG (0/1/2) per frame here, named like the labels")
+    sp.set_defaults(func=_cmd_evaluate)
 
     sp = sub.add_parser("bench", help="benchmarks: medians and splits on this machine")
     sp.add_argument("what", choices=["synth", "lidar", "temporal", "widgets"],

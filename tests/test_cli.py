@@ -49,3 +49,28 @@ def test_calibrate_cli(tmp_path, capsys):
     assert main(["calibrate", str(seq_dir), "--out", str(out)]) == 2  # exists
     assert "--overwrite" in capsys.readouterr().err
     assert main(["calibrate", str(seq_dir), "--frames", "x:y"]) == 2
+
+
+def test_train_and_evaluate_cli(tmp_path, capsys):
+    import json
+
+    import numpy as np
+
+    from smallobs_lite._io import read_label
+
+    run = tmp_path / "runs" / "tiny"
+    assert main(["train", "--input", "rgb+cm", "--data", "samples", "--out", str(run),
+                 "--iters", "4", "--batch", "2", "--factor", "8", "--eval-every", "2"]) == 0
+    assert (run / "model.pt").is_file() and (run / "history.json").is_file()
+    assert main(["train", "--data", "samples", "--out", str(run), "--iters", "1"]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    preds = tmp_path / "preds"
+    assert main(["evaluate", str(run), "--split", "test", "--save-predictions",
+                 str(preds)]) == 0
+    metrics = json.loads((run / "metrics_test.json").read_text())
+    assert {"idr", "idr_per_frame", "ifdr", "pdr", "miou"} <= set(metrics)
+    files = sorted(preds.rglob("*.png"))
+    assert len(files) == 24  # 2 test sequences x 12 frames, named like the labels
+    p = read_label(files[0])
+    assert p.shape == (720, 1280) and set(np.unique(p).tolist()) <= {0, 1, 2}
+    assert main(["evaluate", str(tmp_path / "nothing")]) == 2
