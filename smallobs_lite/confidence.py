@@ -17,7 +17,7 @@ import numpy as np
 from .data.calibration import Calibration
 from .geometry import pixel_index, project
 
-__all__ = ["confidence_map", "splat_gaussians", "gaussian_patch"]
+__all__ = ["confidence_map", "splat_gaussians", "gaussian_patch", "downscale_max"]
 
 _PATCHES: dict[tuple[float, int], np.ndarray] = {}
 
@@ -116,3 +116,10 @@ def confidence_map(points_xyz, calib: Calibration, sigma: float = 5.0,
     ij = pixel_index(pr.uv[pr.valid])
     return splat_gaussians(ij[:, 0], ij[:, 1], calib.width, calib.height, sigma, combine,
                            radius)
+
+
+def downscale_max(cmap: np.ndarray, factor: int) -> np.ndarray:
+    """Max-pool a map by an integer factor, so that one-pixel anchors survive (also used
+    on label images, where it keeps small obstacles: class ids 0 < 1 < 2)."""
+    h, w = (cmap.shape[0] // factor) * factor, (cmap.shape[1] // factor) * factor
+    return cmap[:h, :w].reshape(h // factor, factor, w // factor, factor).max(axis=(1, 3))

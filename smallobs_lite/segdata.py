@@ -14,18 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .confidence import downscale_max
 from .metrics import to_three_classes
 
 __all__ = ["INPUTS", "SegmentationSet", "build_set", "downscale_max"]
 
 #: The input configurations of the paper's Table 1.
 INPUTS = ("rgb", "rgb+cm", "rgb+cm+tp")
-
-
-def downscale_max(cmap: np.ndarray, factor: int) -> np.ndarray:
-    """Max-pool a confidence map by an integer factor (one-pixel anchors survive)."""
-    h, w = (cmap.shape[0] // factor) * factor, (cmap.shape[1] // factor) * factor
-    return cmap[:h, :w].reshape(h // factor, factor, w // factor, factor).max(axis=(1, 3))
 
 
 @dataclass

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from .breakpoints import ground_plane, obstacle_segments, ring_scan, road_mask
-from .confidence import confidence_map
+from .confidence import confidence_map, downscale_max
 from .data.calibration import Calibration
 from .data.sequence import Frame
 from .geometry import project
@@ -48,7 +48,59 @@ def _agg_figure(figsize):
     return fig
 
 
-class BreakpointExplorer:
+class _FigureWidget:
+    """What both explorers share: an Agg figure built once by ``figure()``, artists updated
+    by ``_update_artists()``, and an ``ipywidgets.Image`` refreshed on every control change.
+
+    Subclasses set ``self.params`` and implement ``recompute``, ``figure`` and
+    ``_update_artists``.
+    """
+
+    def _init_display(self) -> None:
+        self._fig = None
+        self._image = None
+        self.widget = None
+        self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
+
+    def render_png(self) -> bytes:
+        """Draw the current figure and return it as PNG bytes."""
+        return _figure_png(self.figure())
+
+    def update(self, **params) -> bytes:
+        """Recompute, update the artists in place and redraw; returns the PNG bytes.
+
+        The figure is drawn on its Agg canvas and encoded with OpenCV into an
+        ``ipywidgets.Image`` whose value is replaced: no figure is rebuilt, no output is
+        cleared (no flicker), and the slow double draw of the inline backend's
+        ``bbox_inches="tight"`` is avoided.
+        """
+        self.figure()
+        self.recompute(**params)
+        t0 = time.perf_counter()
+        self._update_artists()
+        png = self.render_png()
+        if self._image is not None:
+            self._image.value = png
+        self.timings["redraw"].append(time.perf_counter() - t0)
+        return png
+
+    def _connect(self, sliders: dict):
+        """Show the figure in an Image widget and redraw it when any control changes."""
+        import ipywidgets as W
+
+        self.sliders = sliders
+        self._image = W.Image(value=self.render_png(), format="png",
+                              layout=W.Layout(width="100%", max_width="900px"))
+
+        def on_change(change):
+            self.update(**{k: w.value for k, w in sliders.items()})
+
+        for w in sliders.values():
+            w.observe(on_change, names="value")
+        return self._image
+
+
+class BreakpointExplorer(_FigureWidget):
     """Sliders over the LiDAR stage of one frame.
 
     Parameters
@@ -84,10 +136,7 @@ class BreakpointExplorer:
             rings = np.unique(seg.ring)
             ring = int(rings.min()) if rings.size else 3
         self.params["ring"] = int(ring)
-        self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
-        self._fig = None
-        self._image = None
-        self.widget = None
+        self._init_display()
 
     # ------------------------------------------------------------------ computation
     def _segments(self):
@@ -140,7 +189,7 @@ class BreakpointExplorer:
         ax_i.set_xlim(0, self.calib.width)
         ax_i.set_ylim(self.calib.height, 0)
         ax_i.axis("off")
-        self._im = ax_c.imshow(self._half(self.cmap), cmap="magma", vmin=0, vmax=1,
+        self._im = ax_c.imshow(downscale_max(self.cmap, 2), cmap="magma", vmin=0, vmax=1,
                                extent=extent, interpolation="nearest")
         ax_c.axis("off")
         self._ax_p, self._ax_i, self._ax_c = ax_p, ax_i, ax_c
@@ -173,36 +222,8 @@ class BreakpointExplorer:
         self._scat.set_offsets(self.segment_uv if len(self.segment_uv) else np.zeros((0, 2)))
         self._ax_i.set_title(f"{len(self.segment_uv)} obstacle points in the image "
                              f"({p['extrinsics']} extrinsics)")
-        self._im.set_data(self._half(self.cmap))
+        self._im.set_data(downscale_max(self.cmap, 2))
         self._ax_c.set_title(f"confidence map, sigma {p['sigma']:.1f} px")
-
-    @staticmethod
-    def _half(cmap: np.ndarray) -> np.ndarray:
-        # 2x2 max-pooling keeps one-pixel anchors visible at half resolution.
-        h, w = (cmap.shape[0] // 2) * 2, (cmap.shape[1] // 2) * 2
-        return cmap[:h, :w].reshape(h // 2, 2, w // 2, 2).max(axis=(1, 3))
-
-    def update(self, **params):
-        """Recompute, update the artists in place and redraw; returns the PNG bytes.
-
-        The figure is drawn on its Agg canvas and encoded with OpenCV into an
-        ``ipywidgets.Image`` whose value is replaced: no figure is rebuilt, no output is
-        cleared (no flicker), and the slow double draw of the inline backend's
-        ``bbox_inches="tight"`` is avoided.
-        """
-        self.figure()
-        self.recompute(**params)
-        t0 = time.perf_counter()
-        self._update_artists()
-        png = self.render_png()
-        if self._image is not None:
-            self._image.value = png
-        self.timings["redraw"].append(time.perf_counter() - t0)
-        return png
-
-    def render_png(self) -> bytes:
-        """Draw the current figure and return it as PNG bytes."""
-        return _figure_png(self.figure())
 
     def show(self):
         """The ipywidgets panel: sliders above the figure (an ``ipywidgets.Image``)."""
@@ -230,22 +251,14 @@ class BreakpointExplorer:
             "extrinsics": W.Dropdown(options=list(self.extrinsics), value=p["extrinsics"],
                                      description="extrinsics", style=style, layout=layout),
         }
-        self.sliders = sliders
-        self._image = W.Image(value=self.render_png(), format="png",
-                              layout=W.Layout(width="100%", max_width="900px"))
-
-        def on_change(change):
-            self.update(**{k: w.value for k, w in sliders.items()})
-
-        for w in sliders.values():
-            w.observe(on_change, names="value")
+        image = self._connect(sliders)
         grid = W.GridBox(list(sliders.values()),
                          layout=W.Layout(grid_template_columns="repeat(2, 440px)"))
-        self.widget = W.VBox([grid, self._image])
+        self.widget = W.VBox([grid, image])
         return self.widget
 
 
-class TemporalExplorer:
+class TemporalExplorer(_FigureWidget):
     """Sliders for temporal aggregation on one frame: history length and acceptance score.
 
     The LiDAR stage of the frames ``index - 8 .. index`` is computed once; each slider move
@@ -270,9 +283,7 @@ class TemporalExplorer:
             pts = fr.points[seg.mask]
             self.frames.append((fr, confidence_map(pts, seq.calibration, sigma=sigma),
                                 lidar_rois(fr.points, seg, seq.calibration), pts))
-        self._fig = None
-        self._image = None
-        self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
+        self._init_display()
 
     def recompute(self, **params):
         from .temporal import TemporalAggregator
@@ -304,7 +315,7 @@ class TemporalExplorer:
                                        linewidths=1.5)
         self._rej = self._ax_i.scatter([], [], s=140, facecolors="none", edgecolors="red",
                                        linewidths=1.0)
-        self._im = self._ax_m.imshow(BreakpointExplorer._half(self.aggregated), cmap="magma",
+        self._im = self._ax_m.imshow(downscale_max(self.aggregated, 2), cmap="magma",
                                      vmin=0, vmax=1, extent=extent, interpolation="nearest")
         for ax in (self._ax_i, self._ax_m):
             ax.axis("off")
@@ -318,7 +329,7 @@ class TemporalExplorer:
                         if not m["accepted"] and m["match"] is not None]).reshape(-1, 2)
         self._acc.set_offsets(acc)
         self._rej.set_offsets(rej)
-        self._im.set_data(BreakpointExplorer._half(self.aggregated))
+        self._im.set_data(downscale_max(self.aggregated, 2))
         p = self.params
         self._ax_i.set_title(f"frame {self.index}: {len(acc)} accepted / {len(self.matches)} "
                              f"templates (history {p['history']}, score >= "
@@ -326,17 +337,6 @@ class TemporalExplorer:
         gain = float(self.aggregated.sum() - self.current_map.sum())
         self._ax_m.set_title(f"aggregated map (+{gain:.0f} confidence over the current scan)",
                              fontsize=10)
-
-    def update(self, **params) -> bytes:
-        self.figure()
-        self.recompute(**params)
-        t0 = time.perf_counter()
-        self._update_artists()
-        png = _figure_png(self._fig)
-        if self._image is not None:
-            self._image.value = png
-        self.timings["redraw"].append(time.perf_counter() - t0)
-        return png
 
     def show(self):
         import ipywidgets as W
@@ -350,12 +350,6 @@ class TemporalExplorer:
                                        step=0.01, description="acceptance score",
                                        continuous_update=False, style=style),
         }
-        self._image = W.Image(value=_figure_png(self.figure()), format="png",
-                              layout=W.Layout(width="100%", max_width="900px"))
-
-        def on_change(change):
-            self.update(**{k: w.value for k, w in self.sliders.items()})
-
-        for w in self.sliders.values():
-            w.observe(on_change, names="value")
-        return W.VBox([W.HBox(list(self.sliders.values())), self._image])
+        image = self._connect(self.sliders)
+        self.widget = W.VBox([W.HBox(list(self.sliders.values())), image])
+        return self.widget
