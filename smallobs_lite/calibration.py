@@ -114,11 +114,9 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
     Frames whose mask is empty, and samples with fewer than ``min_points`` points, are left
     out.
     """
-    from scipy.ndimage import distance_transform_edt
-    from scipy.ndimage import label as cc_label
-
     from .breakpoints import obstacle_segments
     from .geometry import project
+    from .metrics import obstacle_instances
 
     if select not in ("detector", "truth"):
         raise ValueError(f"select: expected 'detector' or 'truth', got {select!r}")
@@ -150,15 +148,13 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
         pr = project(pts, calib, T_cam_lidar=T_init)
         ij = np.clip(np.round(pr.uv).astype(np.int64), 0, [W - 1, H - 1]) if len(pts) else \
             np.zeros((0, 2), np.int64)
-        # Nearest annotated pixel of each projection (feature transform of the mask).
-        dist, (ri, ci) = distance_transform_edt(~mask, return_indices=True)
+        dist = distance_transform(mask)
         keep = pr.valid.copy()
         if select == "detector" and len(pts):
             keep &= dist[ij[:, 1], ij[:, 0]] <= radius_px
         if pair == "union":
             if keep.sum() >= min_points:
-                out.append(CalibSample(points=pts[keep], mask=mask,
-                                       dt=dist.astype(np.float32), index=int(k)))
+                out.append(CalibSample(points=pts[keep], mask=mask, dt=dist, index=int(k)))
             continue
         if select == "truth":
             # The synthetic per-point instance ids pair each point with its own obstacle.
@@ -174,7 +170,7 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
                     out.append(CalibSample(points=pts[sel], mask=m, dt=distance_transform(m),
                                            index=int(k)))
             continue
-        comp, n = cc_label(mask)  # 4-connectivity, as the metrics use
+        comp, n = obstacle_instances(mask)  # the metrics' instances (4-connectivity)
         dts = [distance_transform(comp == c) for c in range(1, n + 1)]
         if len(pts):
             d_all = np.stack([d[ij[:, 1], ij[:, 0]] for d in dts], axis=1)
