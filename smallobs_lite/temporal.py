@@ -323,6 +323,25 @@ class ForwardProjector:
 # --------------------------------------------------------------------------- evaluation
 
 
+_LAST_STAGE: dict = {}
+
+
+def _lidar_stage(frame, seq, sigma: float):
+    """Segments, obstacle points and confidence map of a frame. The last result is kept:
+    several TemporalMap builders scored on the same frame (evaluate_temporal runs four)
+    compute the LiDAR stage once instead of once each."""
+    # Keyed on the very points array (kept alive in the entry, so its id cannot be reused):
+    # a frame read again, or edited, is computed afresh.
+    key = (id(frame.points), id(seq.calibration), float(sigma))
+    if key not in _LAST_STAGE:
+        seg = obstacle_segments(frame.points)
+        pts = frame.points[seg.mask]
+        _LAST_STAGE.clear()
+        _LAST_STAGE[key] = (seg, pts, confidence_map(pts, seq.calibration, sigma=sigma),
+                            frame.points)
+    return _LAST_STAGE[key][:3]
+
+
 class TemporalMap:
     """A stateful map builder ``(frame, sequence) -> confidence map`` for
     :func:`smallobs_lite.coverage.coverage_by_band`: frames must come in order; the state
@@ -369,9 +388,7 @@ class TemporalMap:
                                               **self.kw)
             elif self.kind == "aggregation":
                 self.state = TemporalAggregator(seq.calibration, self.history, **self.kw)
-        seg = obstacle_segments(frame.points)
-        pts = frame.points[seg.mask]
-        cm = confidence_map(pts, seq.calibration, sigma=self.sigma)
+        seg, pts, cm = _lidar_stage(frame, seq, self.sigma)
         if self.kind == "current":
             return cm
         pose = self._pose(frame, seq)
