@@ -101,6 +101,13 @@ def versions() -> dict[str, str | None]:
     return {name: _dist_version(name) for name in REQUIRED}
 
 
+def quick_mode() -> bool:
+    """True when ``$SMALLOBS_QUICK`` is set to 1: the chapters that train (06, 07) then
+    shorten their runs to seconds. The test suite sets it when it executes the *student
+    copy* of the course (the teacher copy always runs in full)."""
+    return os.environ.get("SMALLOBS_QUICK", "") == "1"
+
+
 def torch_device(prefer: str | None = None) -> str:
     """``"cuda"`` when a CUDA device is usable (and not overridden), else ``"cpu"``.
 
@@ -125,6 +132,7 @@ class SetupReport:
     device: str = "cpu"
     seed: int = 0
     libusb: str | None = None
+    samples: str | None = None
 
     def __repr__(self) -> str:
         state = "ok" if not self.problems else f"{len(self.problems)} problem(s)"
@@ -134,12 +142,43 @@ class SetupReport:
         lines = [f"smallobs_lite environment (seed {self.seed}, torch device {self.device})"]
         for name, ver in self.versions.items():
             lines.append(f"  {name:<24} {ver or 'MISSING'}")
+        if self.samples:
+            lines.append(f"  {'sample data':<24} {self.samples}")
         if self.problems:
             lines.append("Problems:")
             lines += [f"  - {p}" for p in self.problems]
         else:
             lines.append("All checks passed.")
         return "\n".join(lines)
+
+
+def _check_samples(problems: list) -> str | None:
+    """Every file listed in the sample data's manifest is present (fast; the sha256
+    comparison is :func:`smallobs_lite.synth.verify_manifest`, run by the test suite)."""
+    from pathlib import Path
+
+    try:
+        from .datasets import samples_root
+
+        root = samples_root()
+    except FileNotFoundError as exc:
+        problems.append(str(exc))
+        return None
+    missing = []
+    n = 0
+    for line in (root / "MANIFEST.sha256").read_text().splitlines():
+        parts = line.split(None, 1)
+        if len(parts) != 2:
+            continue
+        n += 1
+        if not (root / Path(parts[1].strip())).is_file():
+            missing.append(parts[1].strip())
+    if missing:
+        problems.append(f"{root}: {len(missing)} of {n} sample files missing (e.g. "
+                        f"{missing[0]}): run `python -m smallobs_lite synth --preset samples "
+                        "--out data_samples --overwrite`")
+        return None
+    return f"{n} files in {root}"
 
 
 def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupReport:
@@ -171,6 +210,7 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
     for name in REQUIRED:
         if vers[name] is not None and name != "open3d":
             importlib.import_module(_IMPORT_NAME.get(name, name))
+    samples = _check_samples(problems)
     random.seed(seed)
     np.random.seed(seed)  # noqa: NPY002 - seeds the legacy global RNG some libraries use
     device = "cpu"
@@ -180,7 +220,7 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
         torch.manual_seed(seed)
         device = torch_device()
     report = SetupReport(versions=vers, problems=problems, device=device, seed=seed,
-                         libusb=libusb)
+                         libusb=libusb, samples=samples)
     if verbose:
         print(report)
     if problems and strict:

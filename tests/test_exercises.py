@@ -1,0 +1,179 @@
+"""Exercises: references pass, stubs are "not attempted", typical mistakes are recognised,
+and the reference solutions agree with the package's own implementations."""
+
+from __future__ import annotations
+
+import json
+
+import nbformat
+import numpy as np
+import pytest
+
+from smallobs_lite import exercises as ex
+from smallobs_lite.datasets import REPO_ROOT
+
+NAMES = list(ex.EXERCISES)
+
+
+def _stub_function(name):
+    ns: dict = {}
+    exec(ex.stub(name), {"np": np}, ns)  # noqa: S102 - our own stub text
+    return ns[name]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_reference_passes(name):
+    r = ex.check(name, ex.EXERCISES[name].reference)
+    assert r.status == "correct" and r.passed, r
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_stub_is_not_attempted(name):
+    r = ex.check(name, _stub_function(name))
+    assert r.status == "not attempted", r
+    assert "NotImplementedError" in r.message
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_typical_mistakes_are_caught_and_named(name):
+    e = ex.EXERCISES[name]
+    assert e.mistakes, f"{name} has no typical mistake to recognise"
+    for wrong, message in e.mistakes:
+        r = ex.check(name, wrong)
+        assert r.status == "wrong", (wrong.__name__, r)
+        assert r.message == message, (wrong.__name__, r.message)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_wrong_answer_does_not_reveal_the_expected_value(name):
+    e = ex.EXERCISES[name]
+
+    def off(*args):
+        out = e.reference(*args)
+        if out is None:
+            return (0, 0)
+        if isinstance(out, tuple):
+            return tuple(np.asarray(o, dtype=np.float64) + 0.25 for o in out)
+        return np.asarray(out, dtype=np.float64) + 0.25
+
+    r = ex.check(name, off)
+    assert r.status == "wrong"
+    assert r.message.startswith("wrong on ")
+    for _, args in e.cases:
+        out = e.reference(*args)
+        if out is not None and not isinstance(out, tuple) and np.ndim(out) == 0 and \
+                np.isfinite(out):
+            assert f"{float(out):.3f}" not in r.message
+
+
+def test_other_exceptions_and_non_functions_are_wrong():
+    def broken(d_i, d_next, theta):
+        raise ZeroDivisionError("oops")
+
+    r = ex.check_predict_range(broken)
+    assert r.status == "wrong" and "ZeroDivisionError" in r.message and "wall" in r.message
+    assert ex.check("ncc", 3).status == "wrong"
+    with pytest.raises(KeyError, match="unknown 'nope'"):
+        ex.check("nope", len)
+
+
+def test_hint_and_solution_print(capsys):
+    assert "sinusoid" in ex.hint("predict_range")
+    src = ex.solution("rodrigues")
+    assert src.startswith("def rodrigues") and "def rodrigues" in capsys.readouterr().out
+
+
+def test_two_exercises_per_chapter_02_to_06():
+    for stem in ("02_breakpoint_geometry", "03_confidence_maps", "04_temporal_matching",
+                 "05_hausdorff_calibration", "06_training_a_4_channel_segmenter"):
+        assert len(ex.exercise_names(stem)) >= 2, stem
+        assert (REPO_ROOT / "notebooks" / f"{stem}.ipynb").is_file()
+
+
+# -------------------------------------------- references agree with the package's code
+
+
+def test_references_agree_with_the_package():
+    import cv2
+    from scipy.spatial.distance import directed_hausdorff
+
+    from smallobs_lite.breakpoints import predict_range
+    from smallobs_lite.confidence import splat_gaussians
+    from smallobs_lite.data import Calibration
+    from smallobs_lite.geometry import project, so3_exp
+    from smallobs_lite.metrics import frame_counts
+    from smallobs_lite.model import class_weights
+
+    rng = np.random.default_rng(3)
+    d1, d2 = rng.uniform(3, 30, 50), rng.uniform(3, 30, 50)
+    np.testing.assert_allclose(ex.predict_range(d1, d2, 0.01), predict_range(d1, d2, 0.01))
+    for w in (np.zeros(3), rng.normal(size=3), 1e-9 * rng.normal(size=3)):
+        np.testing.assert_allclose(ex.rodrigues(w), so3_exp(w), atol=1e-12)
+    counts = np.array([5e6, 2e6, 3e3])
+    np.testing.assert_allclose(ex.class_weights(counts), class_weights(counts).numpy(),
+                               rtol=1e-6)
+    u, v = rng.integers(0, 60, 5), rng.integers(0, 40, 5)
+    np.testing.assert_allclose(ex.gaussian_splat(u, v, 60, 40, 4.0),
+                               splat_gaussians(u, v, 60, 40, 4.0, radius=80), atol=1e-6)
+    mask = np.zeros((40, 60), bool)
+    mask[5:9, 30:40] = True
+    pts = rng.uniform(0, 40, (7, 2))
+    ref = directed_hausdorff(pts, np.argwhere(mask)[:, ::-1].astype(float))[0]
+    assert ex.directed_hausdorff_px(pts, mask) == pytest.approx(ref)
+    c = frame_counts(ex._PRED, ex._LABEL)
+    assert ex.instance_detection_rate(ex._PRED, ex._LABEL) == c["detected"] / c["instances"]
+    cal = Calibration(K=ex._K, T_cam_lidar=ex._T, width=640, height=360, source="test")
+    uv, ok = ex.project_pinhole(ex._PTS, ex._K, ex._T)
+    pr = project(ex._PTS, cal)
+    np.testing.assert_allclose(uv[ok & pr.valid], pr.uv[ok & pr.valid], atol=1e-9)
+    assert not ok[3] and not pr.valid[3]
+    a = ex._PATCH.astype(np.float32)
+    b = (a * 0.5 + rng.normal(0, 20, a.shape)).astype(np.float32)
+    cv = cv2.matchTemplate(a, b, cv2.TM_CCOEFF_NORMED)[0, 0]
+    assert ex.ncc(a, b) == pytest.approx(float(cv), abs=1e-4)
+
+
+# ------------------------------------------------------------------ student copy
+
+
+def test_student_copy_replaces_solution_cells(tmp_path, capsys):
+    from smallobs_lite.cli import main
+
+    out = tmp_path / "student"
+    assert main(["student-copy", str(out)]) == 0
+    assert "exercise(s) stubbed" in capsys.readouterr().out
+    teacher = sorted((REPO_ROOT / "notebooks").glob("*.ipynb"))
+    assert sorted(p.name for p in out.glob("*.ipynb")) == [p.name for p in teacher]
+    assert (out / "README.md").is_file()
+    stubbed = 0
+    for p in teacher:
+        t = nbformat.read(p, as_version=4)
+        s = nbformat.read(out / p.name, as_version=4)
+        assert len(t.cells) == len(s.cells)
+        for tc, sc in zip(t.cells, s.cells, strict=True):
+            name = tc.metadata.get("exercise")
+            if name and "solution" in tc.metadata.get("tags", []):
+                assert sc.source == ex.stub(name) and "raise NotImplementedError" in sc.source
+                assert "solution" not in sc.metadata["tags"]
+                stubbed += 1
+            else:
+                assert sc.source == tc.source
+    assert stubbed == len(ex.EXERCISES)
+    # refused when it exists, replaced with --overwrite
+    assert main(["student-copy", str(out)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert main(["student-copy", str(out), "--overwrite"]) == 0
+
+
+def test_student_copy_bad_inputs_leave_nothing(tmp_path):
+    src = tmp_path / "nbs"
+    src.mkdir()
+    with pytest.raises(FileNotFoundError, match="no notebooks"):
+        ex.student_copy(tmp_path / "out", src)
+    (src / "a.ipynb").write_text(json.dumps({"cells": "not a notebook"}))
+    with pytest.raises(ValueError, match="a.ipynb"):
+        ex.student_copy(tmp_path / "out", src)
+    assert not (tmp_path / "out").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["nbs"]  # no temporary folder left
+    with pytest.raises(ValueError, match="must not be the notebooks folder"):
+        ex.student_copy(src / "inner", src)
