@@ -127,6 +127,17 @@ def _data_root(text: str):
     return root
 
 
+def _parse_crop(text: str):
+    if text.lower() == "none":
+        return None
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--crop: expected HxW (e.g. 96x192) or 'none', got {text!r}") \
+            from None
+    return (h, w)
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
@@ -143,10 +154,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     root = _data_root(args.data)
     train = build_set(load_split(root, "train"), args.input, args.factor, progress=True)
     val = build_set(load_split(root, "val"), args.input, args.factor, progress=True)
+    crop = _parse_crop(args.crop)
     model, hist = train_segmenter(train, val, iters=args.iters, batch=args.batch, lr=args.lr,
-                                  seed=args.seed, eval_every=args.eval_every, progress=True)
+                                  seed=args.seed, eval_every=args.eval_every, crop=crop,
+                                  progress=True)
     config = {"input": args.input, "factor": args.factor, "data": str(root),
               "seed": args.seed, "iters": args.iters, "batch": args.batch, "lr": args.lr,
+              "crop": list(crop) if crop else None, "select": hist["select"],
               "best_iteration": hist["best_iteration"]}
     save_checkpoint(out / "model.pt", model, config)
     record = {"config": config, "loss": hist["loss"], "seconds": hist["seconds"],
@@ -202,6 +216,32 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_student_copy(args: argparse.Namespace) -> int:
+    from .exercises import student_copy
+
+    report = student_copy(args.out_dir, args.notebooks, overwrite=args.overwrite)
+    n = sum(len(v) for v in report.values())
+    for name, ex in report.items():
+        print(f"{name:<44} {len(ex)} exercise(s) stubbed" + (f": {', '.join(ex)}" if ex else ""))
+    print(f"wrote {len(report)} notebooks ({n} exercises) to {args.out_dir}")
+    return 0
+
+
+def _cmd_ablate(args: argparse.Namespace) -> int:
+    from .ablation import CONFIGS, AblationSettings, run_ablation
+
+    configs = tuple(args.configs.split(",")) if args.configs else tuple(CONFIGS)
+    s = AblationSettings(seeds=args.seeds, iters=args.iters, eval_every=args.eval_every,
+                         configs=configs, max_frames=args.max_frames,
+                         calib_frames=args.calib_frames)
+    rec = run_ablation(_data_root(args.data), s, out=args.out)
+    from .ablation import format_tables
+
+    print(format_tables(rec))
+    print(f"wrote {args.out}/ablation.json and {args.out}/ablation.md")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
@@ -254,8 +294,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--data", default="course", help="dataset root with train/ val/, or "
                     "'course' (generated on first use) or 'samples'")
     sp.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
-    sp.add_argument("--iters", type=int, default=2000)
-    sp.add_argument("--batch", type=int, default=6)
+    sp.add_argument("--iters", type=int, default=400)
+    sp.add_argument("--batch", type=int, default=8)
+    sp.add_argument("--crop", default="96x192", help="training crops HxW at the training "
+                    "resolution, or 'none' for whole frames")
     sp.add_argument("--lr", type=float, default=2e-3)
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--factor", type=int, default=4, help="downscaling (4: 320x180)")
@@ -271,8 +313,32 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write one PNG (0/1/2) per frame here, named like the labels")
     sp.set_defaults(func=_cmd_evaluate)
 
+    sp = sub.add_parser("ablate", help="the analogues of the paper's Tables 1, 4, 5 and 6 "
+                        "(train and score each input configuration for several seeds)")
+    sp.add_argument("--seeds", type=int, default=3)
+    sp.add_argument("--data", default="course", help="dataset root with train/ val/ test/, "
+                    "or 'course' (generated on first use) or 'samples'")
+    sp.add_argument("--out", default="results", help="folder for ablation.json and ablation.md")
+    sp.add_argument("--iters", type=int, default=400, help="training iterations per run")
+    sp.add_argument("--eval-every", type=int, default=100)
+    sp.add_argument("--configs", default=None, help="comma-separated subset of the "
+                    "configurations (default: all)")
+    sp.add_argument("--max-frames", type=int, default=None,
+                    help="use only the first frames of each sequence (reduced runs)")
+    sp.add_argument("--calib-frames", type=int, default=8,
+                    help="labelled frames per sequence that refine its extrinsics (never "
+                    "scored in the test split)")
+    sp.set_defaults(func=_cmd_ablate)
+
+    sp = sub.add_parser("student-copy", help="write the student version of the notebooks "
+                        "(solution cells replaced by stubs)")
+    sp.add_argument("out_dir", help="folder to create (refused if it exists)")
+    sp.add_argument("--notebooks", default=None, help="source folder (default: the course's)")
+    sp.add_argument("--overwrite", action="store_true")
+    sp.set_defaults(func=_cmd_student_copy)
+
     sp = sub.add_parser("bench", help="benchmarks: medians and splits on this machine")
-    sp.add_argument("what", choices=["synth", "lidar", "temporal", "widgets"],
+    sp.add_argument("what", choices=["synth", "lidar", "temporal", "widgets", "segmenter"],
                     help="what to benchmark")
     sp.add_argument("--frames", type=int, default=20, help="frames per repeat (default 20)")
     sp.add_argument("--repeats", type=int, default=3, help="repeats (default 3)")

@@ -17,7 +17,7 @@ import numpy as np
 from .confidence import downscale_max
 from .metrics import to_three_classes
 
-__all__ = ["INPUTS", "SegmentationSet", "build_set", "downscale_max"]
+__all__ = ["INPUTS", "SegmentationSet", "build_set", "frame_input", "downscale_max"]
 
 #: The input configurations of the paper's Table 1.
 INPUTS = ("rgb", "rgb+cm", "rgb+cm+tp")
@@ -45,6 +45,7 @@ class SegmentationSet:
 
 
 def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 5.0,
+              extrinsics=None, detector=None, temporal: str = "aggregation",
               progress: bool = False) -> SegmentationSet:
     """Build the inputs of every labelled frame of ``sequences`` (frames in order).
 
@@ -55,6 +56,11 @@ def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 
         aggregation over the last 4 frames, :class:`smallobs_lite.temporal.TemporalMap`).
     factor : downscaling factor (4: 1280x720 -> 320x180).
     sigma : Gaussian of the maps [px at full resolution].
+    extrinsics, detector : which ``T_cam_lidar`` and which LiDAR detector build the maps
+        (see :class:`smallobs_lite.temporal.TemporalMap`; default: each sequence's
+        calibration and the geometric detector).
+    temporal : with "rgb+cm+tp", "aggregation" (the paper's template matching) or
+        "forward" (forward projection of past detections by odometry, Table 5's baseline).
     """
     import cv2
 
@@ -66,14 +72,17 @@ def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 
     seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
     if not seqs:
         raise ValueError("build_set: the split has no sequences")
-    kind = {"rgb+cm": "current", "rgb+cm+tp": "aggregation"}.get(input)
+    if temporal not in ("aggregation", "forward"):
+        raise ValueError(f"temporal: expected 'aggregation' or 'forward', got {temporal!r}")
+    kind = {"rgb+cm": "current", "rgb+cm+tp": temporal}.get(input)
     xs, ys, frames = [], [], []
     it = [(s, k) for s in seqs for k in s.indices]
     if progress:
         from tqdm.auto import tqdm
 
         it = tqdm(it, desc=f"inputs {input}", unit="frame")
-    maps = TemporalMap(kind, sigma=sigma) if kind else None
+    maps = TemporalMap(kind, sigma=sigma, extrinsics=extrinsics, detector=detector) \
+        if kind else None
     for seq, k in it:
         fr = seq.read_frame(k)
         cm = maps(fr, seq) if maps is not None else None  # in order: the history is kept
@@ -94,3 +103,33 @@ def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 
     if not xs:
         raise ValueError("build_set: no labelled frame in the given sequences")
     return SegmentationSet(x=np.stack(xs), y=np.stack(ys), frames=frames, input=input)
+
+
+def frame_input(frame, calib, input: str = "rgb+cm", factor: int = 4, sigma: float = 5.0,
+                detector=None) -> np.ndarray:
+    """The (C, h, w) network input of one frame that has no sequence around it (a single
+    PCD or KITTI frame): RGB, plus the current scan's confidence map for ``rgb+cm``.
+    Temporal propagation needs past frames: use :func:`build_set` on a sequence.
+
+    Explained in ``notebooks/08_your_own_data.ipynb``.
+    """
+    import cv2
+
+    from .breakpoints import obstacle_segments
+    from .confidence import confidence_map
+
+    if input not in ("rgb", "rgb+cm"):
+        raise ValueError(f"input: a single frame supports 'rgb' or 'rgb+cm', got {input!r} "
+                         "(rgb+cm+tp needs a sequence: use build_set)")
+    H, W = frame.image.shape[:2]
+    if (W, H) != (calib.width, calib.height):
+        raise ValueError(f"frame image is {W}x{H} px but the calibration says "
+                         f"{calib.width}x{calib.height}")
+    img = cv2.resize(frame.image, (W // factor, H // factor), interpolation=cv2.INTER_AREA)
+    chans = [img.astype(np.float32).transpose(2, 0, 1) / 255]
+    if input == "rgb+cm":
+        mask = obstacle_segments(frame.points).mask if detector is None else \
+            np.asarray(detector(frame.points), bool)
+        cm = confidence_map(frame.points[mask], calib, sigma=sigma)
+        chans.append(downscale_max(cm, factor)[None].astype(np.float32))
+    return np.concatenate(chans, axis=0)

@@ -15,7 +15,71 @@ from .metrics import SegmentationMetrics
 from .model import CompactSegmenter, class_weights, train_step
 from .segdata import SegmentationSet
 
-__all__ = ["predict", "evaluate_set", "train_segmenter"]
+__all__ = ["predict", "evaluate_set", "selection_score", "train_segmenter", "CropSampler"]
+
+
+def selection_score(metrics: dict, criterion: str = "f1") -> float:
+    """The validation score that picks the kept iterate.
+
+    ``"idr"``: the paper's headline metric alone — rewards predicting obstacle everywhere
+    (a model that paints every road pixel obstacle has IDR 1), so early, over-predicting
+    iterates win. ``"f1"`` (default): the harmonic mean of IDR and 1 - iFDR, which needs
+    both found obstacles and few false ones. NaN counts as 0.
+    """
+    idr = metrics.get("idr", float("nan"))
+    idr = float(idr) if np.isfinite(idr) else 0.0
+    if criterion == "idr":
+        return idr
+    if criterion != "f1":
+        raise ValueError(f"select: expected 'f1' or 'idr', got {criterion!r}")
+    prec = 1.0 - float(metrics.get("ifdr", 0.0))
+    return 2 * idr * prec / (idr + prec) if idr + prec > 0 else 0.0
+
+
+class CropSampler:
+    """Random training crops, half of them centred on an obstacle pixel.
+
+    Small obstacles cover about 0.1 % of the pixels: uniform crops rarely contain one, so
+    every other crop is centred on a random obstacle pixel of its image (when it has any)
+    — the usual class-balanced sampling. Crops are 3-4x cheaper than whole frames, and
+    the fully convolutional network runs on whole frames afterwards.
+
+    Parameters
+    ----------
+    y : (N, h, w) labels; size : (crop_h, crop_w) or None for whole frames.
+    """
+
+    def __init__(self, y: np.ndarray, size, seed: int = 0, obstacle_share: float = 0.5):
+        self.h, self.w = y.shape[1:]
+        if size is None:
+            size = (self.h, self.w)
+        self.ch, self.cw = min(int(size[0]), self.h), min(int(size[1]), self.w)
+        if self.ch < 8 or self.cw < 8:
+            raise ValueError(f"crop: expected at least 8x8 pixels, got {size}")
+        self.rng = np.random.default_rng(seed)
+        self.share = obstacle_share
+        self.obstacles = [np.argwhere(lab == 2) for lab in y]
+
+    def __call__(self, batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Image indices (B,) and crop corners (B,) rows, (B,) columns."""
+        idx = self.rng.integers(0, len(self.obstacles), batch)
+        r0 = self.rng.integers(0, self.h - self.ch + 1, batch)
+        c0 = self.rng.integers(0, self.w - self.cw + 1, batch)
+        for b, i in enumerate(idx):
+            ob = self.obstacles[i]
+            if len(ob) and self.rng.random() < self.share:
+                r, c = ob[self.rng.integers(len(ob))]
+                r0[b] = np.clip(r - self.ch // 2, 0, self.h - self.ch)
+                c0[b] = np.clip(c - self.cw // 2, 0, self.w - self.cw)
+        return idx, r0, c0
+
+    def take(self, x: np.ndarray, y: np.ndarray, batch: int):
+        idx, r0, c0 = self(batch)
+        xs = np.stack([x[i, :, r:r + self.ch, c:c + self.cw] for i, r, c in zip(idx, r0, c0,
+                                                                              strict=True)])
+        ys = np.stack([y[i, r:r + self.ch, c:c + self.cw] for i, r, c in zip(idx, r0, c0,
+                                                                           strict=True)])
+        return torch.from_numpy(xs), torch.from_numpy(ys)
 
 
 def predict(model, x: np.ndarray, batch: int = 8, device: str = "cpu") -> np.ndarray:
@@ -40,9 +104,22 @@ def evaluate_set(model, data: SegmentationSet, device: str = "cpu") -> dict:
 def train_segmenter(train: SegmentationSet, val: SegmentationSet, iters: int = 400,
                     batch: int = 6, lr: float = 2e-3, seed: int = 0, eval_every: int = 50,
                     widths=(16, 32, 64, 96), device: str | None = None,
-                    progress: bool = False, init_model: CompactSegmenter | None = None):
+                    progress: bool = False, init_model: CompactSegmenter | None = None,
+                    crop=None, select: str = "f1", obstacle_share: float = 0.5,
+                    weighting: str = "log", on_eval=None, schedule: str = "cosine"):
     """Train from scratch (or from ``init_model``) and keep the iterate with the best
-    validation IDR (ties: lower validation loss is not used; the earlier one wins).
+    validation score (:func:`selection_score`; ties: the earlier one wins).
+
+    Parameters
+    ----------
+    iters, batch, lr : Adam steps, images (or crops) per step, learning rate.
+    crop : (h, w) training crops (:class:`CropSampler`), or None for whole frames.
+    select : the validation criterion, "f1" (IDR and iFDR) or "idr".
+    obstacle_share : share of the crops centred on an obstacle pixel.
+    weighting : "log" (the authors' 1 / ln(1.02 + p) class weights) or "none".
+    on_eval : optional ``f(iteration, model, val_metrics)`` called at each validation.
+    schedule : "cosine" (default: from ``lr`` down to 0 at ``iters``; short runs end on a
+        settled network instead of wherever the last large step left it) or "constant".
 
     Returns (model, history) where history has "loss" per iteration and "val" entries
     ``(iteration, metrics dict)``. Deterministic for a seed on the CPU.
@@ -53,6 +130,11 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet, iters: int = 4
         raise ValueError(f"train input {train.input!r} and val input {val.input!r} differ")
     if len(train) == 0 or len(val) == 0:
         raise ValueError("train_segmenter: empty training or validation set")
+    selection_score({}, select)  # refuses an unknown criterion before any work
+    if schedule not in ("constant", "cosine"):
+        raise ValueError(f"schedule: expected 'constant' or 'cosine', got {schedule!r}")
+    if weighting not in ("log", "none"):
+        raise ValueError(f"weighting: expected 'log' or 'none', got {weighting!r}")
     device = device or torch_device()
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
@@ -60,9 +142,9 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet, iters: int = 4
         train.x.shape[1], widths)
     model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
-    w = class_weights(np.bincount(train.y.ravel(), minlength=3)).to(device)
-    X = torch.from_numpy(train.x)
-    Y = torch.from_numpy(train.y)
+    w = class_weights(np.bincount(train.y.ravel(), minlength=3)).to(device) \
+        if weighting == "log" else None
+    sampler = CropSampler(train.y, crop, seed=seed, obstacle_share=obstacle_share)
     history = {"loss": [], "val": [], "seconds": 0.0}
     best = (-1.0, None, 0)
     t0 = time.perf_counter()
@@ -74,18 +156,25 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet, iters: int = 4
         bar = tqdm(it, desc=f"train {train.input}", unit="it")
         it = bar
     for i in it:
-        idx = torch.randint(0, len(train), (min(batch, len(train)),), generator=gen)
-        loss = train_step(model, opt, X[idx].to(device), Y[idx].to(device), w, generator=gen)
+        if schedule == "cosine":
+            for g in opt.param_groups:
+                g["lr"] = 0.5 * lr * (1.0 + np.cos(np.pi * (i - 1) / iters))
+        xb, yb = sampler.take(train.x, train.y, batch)
+        loss = train_step(model, opt, xb.to(device), yb.to(device), w, generator=gen)
         history["loss"].append(loss)
         if i % eval_every == 0 or i == iters:
             r = evaluate_set(model, val, device)
             history["val"].append((i, r))
-            idr = r["idr"] if np.isfinite(r["idr"]) else 0.0
-            if idr > best[0]:
-                best = (idr, copy.deepcopy(model.state_dict()), i)
+            if on_eval is not None:
+                on_eval(i, model, r)
+            score = selection_score(r, select)
+            if score > best[0]:
+                best = (score, copy.deepcopy(model.state_dict()), i)
             if bar is not None:
-                bar.set_postfix(loss=f"{loss:.3f}", val_idr=f"{idr:.2f}")
+                bar.set_postfix(loss=f"{loss:.3f}", val_idr=f"{r['idr']:.2f}",
+                                val_ifdr=f"{r['ifdr']:.2f}")
     model.load_state_dict(best[1])
     history["best_iteration"] = best[2]
+    history["select"] = select
     history["seconds"] = time.perf_counter() - t0
     return model.cpu(), history

@@ -64,6 +64,9 @@ def test_train_and_evaluate_cli(tmp_path, capsys):
     assert (run / "model.pt").is_file() and (run / "history.json").is_file()
     assert main(["train", "--data", "samples", "--out", str(run), "--iters", "1"]) == 2
     assert "--overwrite" in capsys.readouterr().err
+    assert main(["train", "--data", "samples", "--out", str(tmp_path / "r2"), "--crop",
+                 "96by192"]) == 2
+    assert "--crop: expected HxW" in capsys.readouterr().err
     preds = tmp_path / "preds"
     assert main(["evaluate", str(run), "--split", "test", "--save-predictions",
                  str(preds)]) == 0

@@ -32,12 +32,28 @@ def test_inputs_are_label_free_and_shaped():
 def test_short_training_run_selects_on_validation():
     train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
     val = build_set(load_split(samples_root(), "val"), "rgb+cm", factor=8)
+    seen = []
     model, hist = train_segmenter(train, val, iters=30, batch=4, eval_every=10,
-                                  widths=(8, 16, 16, 16), device="cpu")
+                                  widths=(8, 16, 16, 16), device="cpu", crop=(48, 96),
+                                  on_eval=lambda i, m, r: seen.append((i, r["idr"])))
     assert np.mean(hist["loss"][-5:]) < np.mean(hist["loss"][:5])
-    assert [i for i, _ in hist["val"]] == [10, 20, 30]
+    assert [i for i, _ in hist["val"]] == [10, 20, 30] == [i for i, _ in seen]
     assert hist["best_iteration"] in (10, 20, 30)
     r = evaluate_set(model, val)
     assert {"idr", "ifdr", "pdr", "miou"} <= set(r)
     with pytest.raises(ValueError, match="differ"):
         train_segmenter(train, build_set(load_split(samples_root(), "val"), "rgb", factor=8))
+
+    for bad, match in (({"select": "miou"}, "select"), ({"schedule": "step"}, "schedule"),
+                       ({"weighting": "inverse"}, "weighting")):
+        with pytest.raises(ValueError, match=match):
+            train_segmenter(train, val, iters=1, **bad)
+
+
+def test_training_is_deterministic_for_a_seed():
+    train = build_set(load_split(samples_root(), "train"), "rgb", factor=8)
+    val = build_set(load_split(samples_root(), "val"), "rgb", factor=8)
+    runs = [train_segmenter(train, val, iters=6, batch=2, eval_every=3, crop=(32, 64),
+                            widths=(8, 8, 8, 8), device="cpu", seed=s)[1]["loss"]
+            for s in (3, 3, 4)]
+    assert runs[0] == runs[1] and runs[0] != runs[2]

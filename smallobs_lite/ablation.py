@@ -1,0 +1,376 @@
+"""The analogues of the paper's Tables 1, 4, 5 and 6 on the synthetic course data.
+
+One *configuration* is one way to build the network's input (which LiDAR detector, which
+temporal propagation, which extrinsics, which σ); each is trained with several seeds and
+scored on the test split. The tables are views on the configurations:
+
+=========  ==============================================================================
+Table 1    rgb / rgb+cm / rgb+cm+tp (refined extrinsics, σ = 5 px, geometric detector)
+Table 4    the map's LiDAR detector: RANSAC / Conv-1D / geometric (rgb+cm)
+Table 5    temporal propagation: forward projection by odometry / template aggregation
+Table 6    extrinsics coarse / refined, σ = 5 and 7 px (rgb+cm)
+=========  ==============================================================================
+
+Protocol, chosen so that no test label builds a test input:
+
+* Each sequence has its own rig, so its extrinsics are refined (Hausdorff, chapter 05)
+  from its coarse ones on its first ``calib_frames`` labelled frames — the annotations
+  correct the calibration, as in the paper. In the test split those calibration frames are
+  **never scored**, in any table: their inputs were built with their own labels.
+* Model selection (the kept iterate) uses the validation split only
+  (:func:`smallobs_lite.train.selection_score`).
+* Test metrics are computed at full resolution against the label PNGs (predictions
+  upsampled, nearest), dataset-wide as the paper defines them.
+
+Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
+           "format_tables", "refine_split_extrinsics", "instance_distance"]
+
+#: Input configurations: name -> build_set arguments (extrinsics "refined" = per sequence).
+CONFIGS: dict[str, dict] = {
+    "rgb": {"input": "rgb"},
+    "rgb+cm": {"input": "rgb+cm", "extrinsics": "refined", "sigma": 5.0},
+    "rgb+cm+tp": {"input": "rgb+cm+tp", "extrinsics": "refined", "sigma": 5.0,
+                  "temporal": "aggregation"},
+    "cm/ransac": {"input": "rgb+cm", "extrinsics": "refined", "sigma": 5.0,
+                  "detector": "ransac"},
+    "cm/conv1d": {"input": "rgb+cm", "extrinsics": "refined", "sigma": 5.0,
+                  "detector": "conv1d"},
+    "tp/forward": {"input": "rgb+cm+tp", "extrinsics": "refined", "sigma": 5.0,
+                   "temporal": "forward"},
+    "cm/coarse-s5": {"input": "rgb+cm", "extrinsics": "coarse", "sigma": 5.0},
+    "cm/coarse-s7": {"input": "rgb+cm", "extrinsics": "coarse", "sigma": 7.0},
+    "cm/refined-s7": {"input": "rgb+cm", "extrinsics": "refined", "sigma": 7.0},
+}
+
+#: Table -> rows (label, configuration).
+TABLES: dict[str, list[tuple[str, str]]] = {
+    "Table 1 (inputs)": [("Image", "rgb"), ("Image + CM", "rgb+cm"),
+                         ("Image + CM + TP", "rgb+cm+tp")],
+    "Table 4 (LiDAR detector of the CM)": [("RANSAC", "cm/ransac"), ("Conv-1D", "cm/conv1d"),
+                                           ("Geometric", "rgb+cm")],
+    "Table 5 (temporal propagation)": [("Forward projection", "tp/forward"),
+                                       ("Temporal aggregation", "rgb+cm+tp")],
+    "Table 6 (extrinsics, sigma)": [("Coarse, σ 5", "cm/coarse-s5"),
+                                    ("Coarse, σ 7", "cm/coarse-s7"),
+                                    ("Refined, σ 5", "rgb+cm"),
+                                    ("Refined, σ 7", "cm/refined-s7")],
+}
+
+#: The paper's numbers (DeepLabV3+) for the same rows: IDR, iFDR, PDR, mIoU (None: not
+#: reported).
+PAPER: dict[str, tuple] = {
+    "rgb": (0.39, 0.28, 0.37, 0.73), "rgb+cm": (0.50, 0.26, 0.45, 0.74),
+    "rgb+cm+tp": (0.60, 0.18, 0.60, 0.76), "cm/ransac": (0.424, None, 0.43, None),
+    "cm/conv1d": (0.421, None, 0.373, None), "tp/forward": (0.52, 0.23, 0.43, None),
+    "cm/coarse-s5": (0.412, 0.263, 0.363, None), "cm/coarse-s7": (0.426, 0.217, 0.36, None),
+    "cm/refined-s7": (0.49, 0.22, 0.464, None),
+}
+
+METRICS = ("idr", "ifdr", "pdr", "miou")
+
+
+@dataclass
+class AblationSettings:
+    """What one ablation run does (all recorded in the JSON)."""
+
+    seeds: int = 3
+    iters: int = 400
+    batch: int = 8
+    crop: tuple = (96, 192)
+    lr: float = 2e-3
+    eval_every: int = 100
+    schedule: str = "cosine"
+    factor: int = 4
+    calib_frames: int = 8
+    configs: tuple = tuple(CONFIGS)
+    select: str = "f1"
+    max_frames: int | None = None  # per sequence, for the reduced CI run
+    extra: dict = field(default_factory=dict)
+
+
+def instance_distance(seq, k: int):
+    """``mask -> metres``: the distance of the synthetic obstacle under a ground-truth
+    instance mask (majority vote of the instance image), NaN when it is not in the
+    synthetic ground truth. For IDR by distance band."""
+    from ._io import read_uint16_png
+    from .lidar_eval import frame_truth
+
+    _, visible, _ = frame_truth(seq, k)
+    inst = read_uint16_png(Path(seq.path) / "ground_truth" / "instances" / f"{k:010d}.png")
+
+    def dist(mask: np.ndarray) -> float:
+        ids = inst[mask]
+        ids = ids[ids > 0]
+        if ids.size == 0:
+            return float("nan")
+        i = int(np.bincount(ids).argmax())
+        return visible.get(i, float("nan"))
+
+    return dist
+
+
+def refine_split_extrinsics(sequences, calib_frames: int = 8, progress: bool = False
+                            ) -> dict[str, dict]:
+    """Hausdorff-refined ``T_cam_lidar`` of each sequence from its coarse extrinsics and its
+    first ``calib_frames`` labelled frames (detector points; chapter 05).
+
+    Returns ``{name: {"T": 4x4 list, "frames": [...], "error_before": (deg, cm),
+    "error_after": (deg, cm) or None, "loss": (before, after) px}}``; errors only where
+    the sequence has synthetic ground truth.
+    """
+    from .calibration import extrinsic_error, make_samples, refine_extrinsics
+    from .data import Sequence, load_sequence
+
+    out = {}
+    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    it = seqs
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(seqs, desc="refine extrinsics", unit="seq")
+    for seq in it:
+        c = seq.calibration
+        if c.T_cam_lidar_coarse is None:
+            raise ValueError(f"{seq.path / 'calib.json'}: field 'T_cam_lidar_coarse' is "
+                             "absent; the ablation refines from the coarse extrinsics")
+        frames = _labelled(seq)[:calib_frames]
+        T0 = c.T_cam_lidar_coarse
+        samples = make_samples(seq, frames=frames, select="detector", T_init=T0)
+        entry = {"frames": [int(k) for k in frames]}
+        if samples:
+            res = refine_extrinsics(samples, c.K, T0, c.width, c.height)
+            T = res.T
+            entry["loss"] = (float(res.initial_loss), float(res.final_loss))
+            entry["flags"] = list(res.flags)
+        else:
+            T = T0
+            entry["loss"] = None
+            entry["flags"] = ["no refinement samples: coarse extrinsics kept"]
+        entry["T"] = np.asarray(T).tolist()
+        if (Path(seq.path) / "ground_truth").is_dir():
+            entry["error_before"] = extrinsic_error(T0, c.T_cam_lidar)
+            entry["error_after"] = extrinsic_error(T, c.T_cam_lidar)
+        out[seq.name] = entry
+    return out
+
+
+def _detector(name: str | None, cache: dict):
+    if name in (None, "geometric"):
+        return None
+    if name == "ransac":
+        from .lidar_baselines import ransac_obstacles
+
+        return ransac_obstacles
+    if name == "conv1d":
+        if "conv1d" not in cache:
+            from .lidar_baselines import train_conv1d
+            from .synth import lidar_only_scans
+
+            # Trained on scenes of their own (no split contains them), as in notebook 02.
+            scans, labels = lidar_only_scans(seed=1000)
+            cache["conv1d"] = train_conv1d(scans, labels)
+        return cache["conv1d"]
+    raise ValueError(f"detector: unknown {name!r}")
+
+
+def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache: dict):
+    from .segdata import build_set
+
+    kw = dict(config)
+    ext = kw.pop("extrinsics", None)
+    if ext == "refined":
+        ext = {name: np.asarray(e["T"]) for name, e in refined.items()}
+    det = _detector(kw.pop("detector", None), cache)
+    return build_set(seqs, kw.pop("input"), settings.factor, extrinsics=ext, detector=det,
+                     **kw)
+
+
+def _score(model, data, truth) -> dict:
+    import cv2
+
+    from .metrics import SegmentationMetrics
+    from .train import predict
+
+    m = SegmentationMetrics()
+    preds = predict(model, data.x)
+    for key, p in zip(data.frames, preds, strict=True):
+        if key not in truth:  # a calibration frame: never scored
+            continue
+        label, dist = truth[key]
+        full = cv2.resize(p, (label.shape[1], label.shape[0]), interpolation=cv2.INTER_NEAREST)
+        m.add(full, label, instance_distance=dist)
+    return m.result()
+
+
+def _summary(runs: list[dict]) -> dict:
+    out = {}
+    for k in METRICS:
+        v = np.array([r[k] for r in runs], dtype=np.float64)
+        out[k] = {"mean": float(np.nanmean(v)) if np.isfinite(v).any() else float("nan"),
+                  "std": float(np.nanstd(v)) if np.isfinite(v).any() else float("nan"),
+                  "values": v.tolist()}
+    return out
+
+
+def _labelled(seq) -> list[int]:
+    return [int(k) for i, k in enumerate(seq.indices) if seq.has_label(i)]
+
+
+def _limit(seqs, n):
+    return seqs if n is None else [q[:n] for q in seqs]
+
+
+def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
+                 progress: bool = True) -> dict:
+    """Train and score every configuration of ``settings`` for each seed.
+
+    Parameters
+    ----------
+    data_root : a dataset root with train/, val/ and test/ (e.g. ``course_data()``).
+    out : folder for ``ablation.json`` and ``ablation.md`` (written atomically), or None.
+
+    Returns the result dict that ``ablation.json`` holds.
+    """
+    from ._io import atomic_write_bytes
+    from .data import load_sequence, load_split
+    from .train import train_segmenter
+
+    s = settings or AblationSettings()
+    unknown = [c for c in s.configs if c not in CONFIGS]
+    if unknown:
+        raise ValueError(f"configs: unknown {unknown} (choose from {', '.join(CONFIGS)})")
+    if int(s.seeds) < 1:
+        raise ValueError(f"--seeds: expected at least 1, got {s.seeds}")
+    root = Path(data_root).expanduser().resolve()
+    t_start = time.perf_counter()
+    splits = {sp: _limit([load_sequence(p) for p in load_split(root, sp)], s.max_frames)
+              for sp in ("train", "val", "test")}
+    for sp, seqs in splits.items():
+        if not seqs:
+            raise ValueError(f"{root / sp}: the {sp} split has no sequences")
+    timing = {}
+    t = time.perf_counter()
+    refined = refine_split_extrinsics([q for v in splits.values() for q in v], s.calib_frames,
+                                      progress=progress)
+    timing["refine_extrinsics_s"] = time.perf_counter() - t
+    truth = {}
+    for seq in splits["test"]:
+        skip = set(refined[seq.name]["frames"])
+        for k in _labelled(seq):
+            if k in skip:
+                continue
+            has_gt = (Path(seq.path) / "ground_truth").is_dir()
+            truth[(seq.name, int(k))] = (seq.read_frame(k).label,
+                                         instance_distance(seq, k) if has_gt else None)
+    if not truth:
+        raise ValueError(f"{root / 'test'}: no labelled test frame left after the "
+                         f"{s.calib_frames} calibration frames of each sequence")
+    cache: dict = {}
+    results: dict = {}
+    for name in s.configs:
+        t = time.perf_counter()
+        sets = {sp: _build(CONFIGS[name], seqs, s, refined, cache)
+                for sp, seqs in splits.items()}
+        t_build = time.perf_counter() - t
+        runs = []
+        for seed in range(int(s.seeds)):
+            model, hist = train_segmenter(sets["train"], sets["val"], iters=s.iters,
+                                          batch=s.batch, lr=s.lr, seed=seed,
+                                          eval_every=s.eval_every, crop=s.crop,
+                                          select=s.select, schedule=s.schedule,
+                                          progress=progress)
+            r = _score(model, sets["test"], truth)
+            r.update({"seed": seed, "best_iteration": hist["best_iteration"],
+                      "train_seconds": hist["seconds"]})
+            runs.append(r)
+        results[name] = {"config": CONFIGS[name], "build_seconds": t_build, "runs": runs,
+                         **_summary(runs)}
+        if progress:
+            print(f"{name:<14} IDR {results[name]['idr']['mean']:.3f} ± "
+                  f"{results[name]['idr']['std']:.3f}  iFDR {results[name]['ifdr']['mean']:.3f}"
+                  f"  ({t_build:.0f} s inputs, "
+                  f"{sum(r['train_seconds'] for r in runs):.0f} s training)", flush=True)
+    timing["total_s"] = time.perf_counter() - t_start
+    record = {
+        "settings": {k: (list(v) if isinstance(v, tuple) else v)
+                     for k, v in asdict(s).items()},
+        "data": str(root), "test_frames_scored": len(truth),
+        "extrinsics": refined, "results": results, "timing": timing,
+        "machine": {"python": platform.python_version(), "platform": platform.platform()},
+    }
+    if out is not None:
+        out = Path(out).expanduser().resolve()
+        atomic_write_bytes(out / "ablation.json",
+                           (json.dumps(record, indent=1, default=float) + "\n").encode())
+        atomic_write_bytes(out / "ablation.md", format_tables(record).encode())
+    return record
+
+
+def _pm(entry: dict, k: str) -> str:
+    m, sd = entry[k]["mean"], entry[k]["std"]
+    return "–" if not np.isfinite(m) else f"{m:.3f} ± {sd:.3f}"
+
+
+def _command(s: dict) -> str:
+    cmd = f"python -m smallobs_lite ablate --seeds {s['seeds']}"
+    d = AblationSettings()
+    for key, flag in (("iters", "--iters"), ("eval_every", "--eval-every"),
+                      ("calib_frames", "--calib-frames"), ("max_frames", "--max-frames")):
+        if s.get(key) != getattr(d, key):
+            cmd += f" {flag} {s[key]}"
+    if list(s.get("configs", [])) != list(d.configs):
+        cmd += f" --configs {','.join(s['configs'])}"
+    return cmd
+
+
+def format_tables(record: dict) -> str:
+    """The markdown tables (mean ± std over seeds, the paper's numbers beside)."""
+    s = record["settings"]
+    res = record["results"]
+    lines = ["# Ablations on the synthetic course data", "",
+             f"Mean ± std over {s['seeds']} seed(s); {record['test_frames_scored']} test frames "
+             f"scored at full resolution (each test sequence's first {s['calib_frames']} "
+             "labelled frames calibrate its extrinsics and are never scored). Training: "
+             f"{s['iters']} iterations of {s['batch']} crops {tuple(s['crop'])} at 1/"
+             f"{s['factor']} resolution, model selection on the validation split "
+             f"({s['select']}). Paper: DeepLabV3+ on the real dataset.", "",
+             f"Made by `{_command(s)}`.", ""]
+    for title, rows in TABLES.items():
+        rows = [(lab, c) for lab, c in rows if c in res]
+        if not rows:
+            continue
+        lines += [f"## {title}", "",
+                  "| method | IDR | iFDR | PDR | mIoU | paper IDR / iFDR / PDR / mIoU |",
+                  "|---|---|---|---|---|---|"]
+        for lab, c in rows:
+            paper = " / ".join("–" if v is None else f"{v:g}" for v in PAPER[c])
+            lines.append(f"| {lab} | " + " | ".join(_pm(res[c], k) for k in METRICS) +
+                         f" | {paper} |")
+        lines.append("")
+    ext = record.get("extrinsics", {})
+    errs = [(e["error_before"], e["error_after"]) for e in ext.values() if "error_after" in e]
+    if errs:
+        b = np.array([e[0] for e in errs])
+        a = np.array([e[1] for e in errs])
+        lines += ["## Extrinsics of the sequences (true ones known: synthetic)", "",
+                  f"Median rotation error {np.median(b[:, 0]):.2f}° coarse -> "
+                  f"{np.median(a[:, 0]):.2f}° refined; translation {np.median(b[:, 1]):.1f} "
+                  f"-> {np.median(a[:, 1]):.1f} cm ({len(errs)} sequences).", ""]
+    t = record.get("timing", {})
+    if "total_s" in t:
+        lines += [f"Whole run: {t['total_s'] / 60:.1f} min on {record['machine']['platform']}.",
+                  ""]
+    return "\n".join(lines)

@@ -1,0 +1,93 @@
+"""The ablation path end to end (reduced: one seed, a few iterations, the sample data), and
+the pieces it adds: map options, crops, the selection score."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from smallobs_lite.ablation import CONFIGS, TABLES, AblationSettings, format_tables, run_ablation
+from smallobs_lite.data import load_sequence, load_split
+from smallobs_lite.datasets import samples_root
+from smallobs_lite.temporal import TemporalMap
+from smallobs_lite.train import CropSampler, selection_score
+
+
+def test_selection_score_needs_both_detections_and_few_false_ones():
+    assert selection_score({"idr": 1.0, "ifdr": 1.0}) == 0.0  # paints everything
+    assert selection_score({"idr": 1.0, "ifdr": 1.0}, "idr") == 1.0
+    assert selection_score({"idr": 0.5, "ifdr": 0.5}) == pytest.approx(0.5)
+    assert selection_score({"idr": float("nan"), "ifdr": 0.0}) == 0.0
+    with pytest.raises(ValueError, match="select"):
+        selection_score({}, "miou")
+
+
+def test_crop_sampler_centres_half_the_crops_on_obstacles():
+    y = np.zeros((3, 60, 100), np.int64)
+    y[1, 50, 90] = 2
+    s = CropSampler(y, (16, 32), seed=0)
+    x = np.arange(3 * 60 * 100, dtype=np.float32).reshape(3, 1, 60, 100)
+    hits = 0
+    for _ in range(200):
+        xb, yb = s.take(x, y, 4)
+        assert tuple(xb.shape) == (4, 1, 16, 32) and tuple(yb.shape) == (4, 16, 32)
+        hits += int((yb == 2).sum())
+    # 1/3 of the crops come from image 1, half of those are centred on its obstacle.
+    assert 100 < hits < 240
+    with pytest.raises(ValueError, match="crop"):
+        CropSampler(y, (4, 4))
+
+
+def test_map_extrinsics_and_detector_options():
+    seq = load_sequence(load_split(samples_root(), "test")[0])
+    fr = seq.read_frame(seq.indices[6])
+    true = TemporalMap("current")(fr, seq)
+    coarse = TemporalMap("current", extrinsics="coarse")(fr, seq)
+    same = TemporalMap("current", extrinsics={seq.name: seq.calibration.T_cam_lidar})(fr, seq)
+    np.testing.assert_array_equal(same, true)
+    assert true.max() == 1.0 and not np.array_equal(coarse, true)
+    none = TemporalMap("current", detector=lambda p: np.zeros(len(p), bool))(fr, seq)
+    assert none.max() == 0.0
+    with pytest.raises(ValueError, match="kind='current' only"):
+        TemporalMap("aggregation", detector=lambda p: np.zeros(len(p), bool))
+    with pytest.raises(KeyError, match=seq.name):
+        TemporalMap("current", extrinsics={"other": np.eye(4)})(fr, seq)
+    with pytest.raises(ValueError, match="detector: expected a"):
+        TemporalMap("current", detector=lambda p: np.zeros(3, bool))(fr, seq)
+
+
+def test_reduced_ablation_end_to_end(tmp_path):
+    s = AblationSettings(seeds=1, iters=3, eval_every=3, batch=2, crop=(48, 64),
+                         calib_frames=2, max_frames=6)
+    rec = run_ablation(samples_root(), s, out=tmp_path, progress=False)
+    assert set(rec["results"]) == set(CONFIGS)
+    # 2 test sequences x 6 frames, the first 2 labelled frames of each never scored
+    assert rec["test_frames_scored"] == 8
+    for name, r in rec["results"].items():
+        assert len(r["runs"]) == 1
+        for k in ("idr", "pdr", "miou"):
+            v = r[k]["mean"]
+            assert np.isnan(v) or 0.0 <= v <= 1.0, (name, k, v)
+        assert 0.0 <= r["ifdr"]["mean"] <= 1.0
+    ext = rec["extrinsics"]
+    assert len(ext) == 4 and all(len(e["frames"]) == 2 for e in ext.values())
+    on_disk = json.loads((tmp_path / "ablation.json").read_text())
+    assert on_disk["settings"]["seeds"] == 1
+    md = (tmp_path / "ablation.md").read_text()
+    for title, rows in TABLES.items():
+        assert f"## {title}" in md
+        for label, _ in rows:
+            assert f"| {label} |" in md
+    assert md == format_tables(on_disk)
+
+
+def test_ablation_bad_inputs(tmp_path):
+    with pytest.raises(ValueError, match="unknown"):
+        run_ablation(samples_root(), AblationSettings(configs=("rgb", "rgb+depth")))
+    with pytest.raises(ValueError, match="--seeds"):
+        run_ablation(samples_root(), AblationSettings(seeds=0))
+    (tmp_path / "train").mkdir()
+    with pytest.raises(FileNotFoundError, match="no sequence folders"):
+        run_ablation(tmp_path, AblationSettings(seeds=1))
