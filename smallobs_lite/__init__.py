@@ -16,8 +16,8 @@ Chapters (``notebooks/``) and the modules that hold their helpers:
 Conventions (frames, shapes) are stated once in :mod:`smallobs_lite.geometry`.
 """
 
-from .environment import import_open3d, setup
+from .environment import import_open3d, quick_mode, setup
 
 __version__ = "0.1.0"
 
-__all__ = ["setup", "import_open3d", "__version__"]
+__all__ = ["setup", "import_open3d", "quick_mode", "__version__"]

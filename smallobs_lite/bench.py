@@ -13,6 +13,7 @@ import tempfile
 import numpy as np
 
 __all__ = ["run_bench", "bench_synth", "bench_lidar", "bench_temporal", "bench_widgets",
+           "bench_segmenter",
            "full_scan", "median_time"]
 
 
@@ -148,6 +149,31 @@ def bench_widgets(updates: int = 12) -> dict[str, float]:
     return {"recompute": float(np.median(r)), "recompute_redraw": float(np.median(r + d))}
 
 
+def bench_segmenter(frames: int = 20, repeats: int = 3) -> dict[str, float]:
+    """Inference of the compact segmenter at the training resolution (4 x 180 x 320, batch
+    1 and batch 8), and one training step (batch 8 crops of 96 x 192), on the CPU."""
+    import torch
+
+    from .model import CompactSegmenter, class_weights, train_step
+
+    torch.manual_seed(0)
+    model = CompactSegmenter(4).eval()
+    x = torch.rand(max(frames, 8), 4, 180, 320)
+    out = {"parameters": float(sum(p.numel() for p in model.parameters())),
+           "threads": float(torch.get_num_threads())}
+    with torch.no_grad():
+        one = median_time(lambda: model(x[:1]), repeats * frames, 3)
+        eight = median_time(lambda: model(x[:8]), repeats * 3, 1)
+    out["infer_batch1"] = one
+    out["infer_batch8_per_frame"] = eight / 8
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    xb, yb = torch.rand(8, 4, 96, 192), torch.randint(0, 3, (8, 96, 192))
+    w = class_weights(np.array([60.0, 40.0, 0.1]))
+    out["train_step_batch8"] = median_time(lambda: train_step(model, opt, xb, yb, w),
+                                           repeats * 3, 2)
+    return out
+
+
 def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str, float]:
     """Median per-frame seconds of the synthetic generator: raycast, shading, writing, total.
 
@@ -211,5 +237,15 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         print(f"chapter-02 sliders at 1280x720, {cores} cores, median of 12 updates:")
         print(f"  recompute           {r['recompute'] * 1e3:7.1f} ms")
         print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms")
+        return 0
+    if what == "segmenter":
+        r = bench_segmenter(frames, repeats)
+        print(f"compact segmenter ({int(r['parameters']):,} parameters), CPU, "
+              f"{int(r['threads'])} torch threads, {cores} cores, medians:")
+        print(f"  inference 320x180, batch 1   {r['infer_batch1'] * 1e3:7.1f} ms  ->  "
+              f"{1 / r['infer_batch1']:5.1f} frames/s")
+        print(f"  inference 320x180, batch 8   {r['infer_batch8_per_frame'] * 1e3:7.1f} ms per "
+              f"frame  ->  {1 / r['infer_batch8_per_frame']:5.1f} frames/s")
+        print(f"  training step, 8 crops 96x192 {r['train_step_batch8'] * 1e3:6.1f} ms")
         return 0
     raise ValueError(f"unknown benchmark {what!r}")

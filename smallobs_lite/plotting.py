@@ -21,6 +21,12 @@ __all__ = [
     "birds_eye",
     "plot_points_3d",
     "plot_ring_profile",
+    "show_network_input",
+    "training_curves",
+    "prediction_grid",
+    "idr_by_band",
+    "ring_histogram",
+    "CLASS_COLOURS",
 ]
 
 #: Display names of the label values 0..9 (2..9 are the synthetic obstacle kinds; the real
@@ -33,6 +39,10 @@ LABEL_COLOURS = np.array([
     [0.10, 0.80, 0.95], [0.85, 0.60, 0.30], [0.55, 0.85, 0.25], [1.00, 0.40, 0.70],
     [0.95, 0.95, 0.95], [1.00, 0.55, 0.00],
 ])
+
+
+#: Colours of the three training classes 0 off-road, 1 road, 2 small obstacle.
+CLASS_COLOURS = LABEL_COLOURS[:3]
 
 
 def _plt():
@@ -200,3 +210,144 @@ def plot_ring_profile(points: np.ndarray, ring: int, azimuth_range_deg=(-30.0, 3
     ax.set_title(f"ring {ring}: {len(idx)} points")
     return ax
 
+
+
+# ------------------------------------------------------------ segmenter (chapters 06-07)
+
+
+def show_network_input(x: np.ndarray, y: np.ndarray | None = None, figsize=(15, 3.4)):
+    """The channels a segmenter sees: RGB, the confidence map (4-channel inputs) and the
+    3-class target. ``x`` is (C, h, w) float in [0, 1], ``y`` (h, w) in {0, 1, 2}.
+
+    Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb``.
+    """
+    plt = _plt()
+    n = 1 + (x.shape[0] == 4) + (y is not None)
+    fig, axes = plt.subplots(1, n, figsize=figsize, squeeze=False)
+    axes = axes[0]
+    axes[0].imshow(np.clip(x[:3].transpose(1, 2, 0), 0, 1))
+    axes[0].set_title(f"RGB channels ({x.shape[2]}x{x.shape[1]})")
+    i = 1
+    if x.shape[0] == 4:
+        im = axes[i].imshow(x[3], cmap="magma", vmin=0, vmax=1)
+        axes[i].set_title("channel 4: confidence map")
+        fig.colorbar(im, ax=axes[i], fraction=0.03)
+        i += 1
+    if y is not None:
+        axes[i].imshow(CLASS_COLOURS[np.asarray(y)])
+        axes[i].set_title("target: off-road / road / small obstacle")
+    for ax in axes:
+        ax.axis("off")
+    fig.tight_layout()
+    return fig
+
+
+def training_curves(history: dict, figsize=(12, 3.6)):
+    """Training loss (raw and smoothed) and the validation IDR / iFDR / PDR of a
+    :func:`smallobs_lite.train.train_segmenter` history; the kept iterate is marked.
+
+    Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb``.
+    """
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=figsize)
+    loss = np.asarray(history["loss"], dtype=np.float64)
+    it = np.arange(1, len(loss) + 1)
+    a.plot(it, loss, color="0.75", lw=0.8, label="per iteration")
+    if len(loss) >= 10:
+        k = max(5, len(loss) // 20)
+        a.plot(it[k - 1:], np.convolve(loss, np.ones(k) / k, mode="valid"), color="C0",
+               label=f"mean of {k}")
+    a.set_xlabel("iteration")
+    a.set_ylabel("weighted cross-entropy")
+    a.set_title("training loss")
+    a.legend()
+    val = history.get("val", [])
+    if val:
+        vi = [i for i, _ in val]
+        for key, c in (("idr", "C2"), ("ifdr", "C3"), ("pdr", "C1")):
+            b.plot(vi, [r[key] for _, r in val], "o-", color=c, label=key.upper())
+        best = history.get("best_iteration")
+        if best:
+            b.axvline(best, color="k", ls=":", label=f"kept ({best})")
+        b.set_ylim(-0.02, 1.02)
+        b.set_xlabel("iteration")
+        b.set_title("validation split")
+        b.legend()
+    fig.tight_layout()
+    return fig
+
+
+def prediction_grid(images, maps, preds, labels, titles=None, figsize=None):
+    """The paper's qualitative figure: one row per frame with image, confidence map,
+    prediction and ground truth (3-class colours). A map or label may be None.
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    plt = _plt()
+    n = len(images)
+    fig, axes = plt.subplots(n, 4, figsize=figsize or (16, 2.6 * n), squeeze=False)
+    for r in range(n):
+        gt = None if labels[r] is None else CLASS_COLOURS[np.minimum(np.asarray(labels[r]), 2)]
+        cols = [(images[r], "image"), (maps[r], "confidence map"),
+                (CLASS_COLOURS[np.asarray(preds[r])], "prediction"), (gt, "ground truth")]
+        for c, (img, name) in enumerate(cols):
+            ax = axes[r, c]
+            if img is None:
+                ax.text(0.5, 0.5, "no map (RGB input)" if c == 1 else "no label",
+                        ha="center", va="center", transform=ax.transAxes)
+            elif np.ndim(img) == 2:
+                ax.imshow(img, cmap="magma", vmin=0, vmax=1)
+            else:
+                ax.imshow(img)
+            if r == 0:
+                ax.set_title(name)
+            if c == 0 and titles is not None:
+                ax.set_ylabel(titles[r])
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.tight_layout()
+    return fig
+
+
+def idr_by_band(results: dict, ax=None):
+    """Bars of IDR per distance band for one or several metric dicts
+    (``{name: SegmentationMetrics.result()}``), with instance counts.
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(9, 3.6))
+    names = list(results)
+    width = 0.8 / max(len(names), 1)
+    for j, name in enumerate(names):
+        bands = results[name].get("idr_by_band") or []
+        x = np.arange(len(bands)) + (j - (len(names) - 1) / 2) * width
+        ax.bar(x, [b["idr"] if b["instances"] else 0 for b in bands], width, label=name)
+        if j == 0:
+            ax.set_xticks(np.arange(len(bands)))
+            ax.set_xticklabels([f"{b['band']}\n({b['instances']} inst.)" for b in bands])
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("IDR")
+    ax.set_title("instance detection rate by distance")
+    ax.legend()
+    return ax
+
+
+def ring_histogram(points: np.ndarray, ax=None, n_rings: int | None = None):
+    """Points per ring: the first check on a new recording (a missing or nearly empty
+    ring, or the wrong ring order, shows at once).
+
+    Explained in ``notebooks/08_your_own_data.ipynb``.
+    """
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3))
+    ring = np.asarray(points)[:, 4].astype(np.int64)
+    n = n_rings or (int(ring.max()) + 1 if ring.size else 16)
+    counts = np.bincount(ring, minlength=n)
+    ax.bar(np.arange(len(counts)), counts, color="C0")
+    ax.set_xlabel("ring (0 = lowest laser)")
+    ax.set_ylabel("points")
+    ax.set_title(f"{len(ring)} points in {int((counts > 0).sum())} rings")
+    return ax

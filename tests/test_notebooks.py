@@ -17,7 +17,9 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 #: Wall-clock limit per notebook [s] on 2 cores; a chapter that needs longer must say
 #: why here (and cut its work for the suite, as numpy-tutorials do, not skip).
-LIMIT_S = {"default": 300}
+#: 06 generates the course data on first use (about 2 min, shared with 07) and then
+#: trains for about 2.5 min: the chapter's point is a real, if small, training run.
+LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 480}
 CELL_TIMEOUT_S = 300
 
 
@@ -52,3 +54,70 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
               if o.get("output_type") == "error"]
     assert not errors
     assert os.getcwd() != str(tmp_path)  # the kernel, not pytest, ran in tmp_path
+    for c in nb.cells:  # the teacher copy holds the solutions: every checker says correct
+        if c.cell_type == "code" and c.source.startswith("check_"):
+            text = "".join(o.get("data", {}).get("text/plain", "") for o in c.outputs)
+            assert ": correct" in text, (path.name, c.source, text)
+
+
+SETUP_CELL = "import smallobs_lite as sol\n\nreport = sol.setup(seed=0)"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_every_chapter_starts_with_the_one_setup_cell(path):
+    nb = nbformat.read(path, as_version=4)
+    first = next(c for c in nb.cells if c.cell_type == "code")
+    assert first.source == SETUP_CELL, f"{path.name}: first code cell differs"
+
+
+def _execute(nb, cwd, timeout=CELL_TIMEOUT_S):
+    client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                            resources={"metadata": {"path": str(cwd)}})
+    client.execute()
+    return nb
+
+
+@pytest.fixture(scope="module")
+def student_copy_dir(tmp_path_factory):
+    from smallobs_lite.exercises import student_copy
+
+    out = tmp_path_factory.mktemp("student") / "course"
+    student_copy(out)
+    return out
+
+
+STUDENT_NOTEBOOKS = [p for p in NOTEBOOKS if any(
+    c.metadata.get("exercise") for c in nbformat.read(p, as_version=4).cells)]
+
+
+@pytest.mark.notebook
+@pytest.mark.parametrize("path", STUDENT_NOTEBOOKS, ids=lambda p: p.name)
+def test_student_copy_runs_and_reports_not_attempted(path, student_copy_dir, tmp_path,
+                                                     monkeypatch):
+    """The student version (stubs in place of solutions) runs top to bottom; every checker
+    says "not attempted". Chapters that train shorten their runs (SMALLOBS_QUICK)."""
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv("SMALLOBS_QUICK", "1")
+    nb = _execute(nbformat.read(student_copy_dir / path.name, as_version=4), tmp_path)
+    checks = [c for c in nb.cells if c.cell_type == "code" and c.source.startswith("check_")]
+    assert len(checks) >= 2
+    for c in checks:
+        text = "".join(o.get("data", {}).get("text/plain", "") for o in c.outputs)
+        assert "not attempted" in text, (c.source, text)
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+              if o.get("output_type") == "error"]
+    assert not errors
+
+
+def test_course_timing_script_prints_each_notebook(tmp_path):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, str(root / "tools" / "time_course.py"),
+                        str(root / "notebooks" / "00_setup_check.ipynb")],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                       env={**os.environ, "MPLBACKEND": "Agg"})
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith(("00_setup_check", "total"))]
+    assert len(lines) == 2 and float(lines[0].split()[1]) > 0, r.stdout
