@@ -14,9 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ._io import read_uint16_png
 from .data import Sequence, load_sequence
-from .lidar_eval import frame_truth
+from .lidar_eval import visible_instances
 from .synth.stats import DISTANCE_BANDS
 
 __all__ = ["covered_instances", "off_obstacle_mass", "coverage_by_band", "format_coverage"]
@@ -60,8 +59,7 @@ def coverage_by_band(sequences, maps: dict[str, Callable], bands=DISTANCE_BANDS,
     for seq in seqs:
         for k in seq.indices:
             frame = seq.read_frame(k)
-            _, visible, _ = frame_truth(seq, k)
-            inst = read_uint16_png(seq.path / "ground_truth" / "instances" / f"{k:010d}.png")
+            inst, visible = visible_instances(seq, k)
             ids, counts = np.unique(inst[inst > 0], return_counts=True)
             big = {i for i, c in zip(ids.tolist(), counts.tolist(), strict=True)
                    if c >= min_pixels}
