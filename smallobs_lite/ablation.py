@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import platform
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -98,18 +98,15 @@ class AblationSettings:
     configs: tuple = tuple(CONFIGS)
     select: str = "f1"
     max_frames: int | None = None  # per sequence, for the reduced CI run
-    extra: dict = field(default_factory=dict)
 
 
 def instance_distance(seq, k: int):
     """``mask -> metres``: the distance of the synthetic obstacle under a ground-truth
     instance mask (majority vote of the instance image), NaN when it is not in the
     synthetic ground truth. For IDR by distance band."""
-    from ._io import read_uint16_png
-    from .lidar_eval import frame_truth
+    from .lidar_eval import visible_instances
 
-    _, visible, _ = frame_truth(seq, k)
-    inst = read_uint16_png(Path(seq.path) / "ground_truth" / "instances" / f"{k:010d}.png")
+    inst, visible = visible_instances(seq, k)
 
     def dist(mask: np.ndarray) -> float:
         ids = inst[mask]
@@ -199,20 +196,10 @@ def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache:
 
 
 def _score(model, data, truth) -> dict:
-    import cv2
+    from .train import predict, score_full_resolution
 
-    from .metrics import SegmentationMetrics
-    from .train import predict
-
-    m = SegmentationMetrics()
-    preds = predict(model, data.x)
-    for key, p in zip(data.frames, preds, strict=True):
-        if key not in truth:  # a calibration frame: never scored
-            continue
-        label, dist = truth[key]
-        full = cv2.resize(p, (label.shape[1], label.shape[0]), interpolation=cv2.INTER_NEAREST)
-        m.add(full, label, instance_distance=dist)
-    return m.result()
+    # A calibration frame has no entry in ``truth``: it is never scored.
+    return score_full_resolution(predict(model, data.x), data.frames, truth)
 
 
 def _summary(runs: list[dict]) -> dict:
@@ -269,10 +256,10 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
     truth = {}
     for seq in splits["test"]:
         skip = set(refined[seq.name]["frames"])
+        has_gt = (Path(seq.path) / "ground_truth").is_dir()
         for k in _labelled(seq):
             if k in skip:
                 continue
-            has_gt = (Path(seq.path) / "ground_truth").is_dir()
             truth[(seq.name, int(k))] = (seq.read_frame(k).label,
                                          instance_distance(seq, k) if has_gt else None)
     if not truth:

@@ -177,35 +177,28 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    import cv2
-
     from ._io import atomic_write_bytes, encode_image
-    from .data import load_split
-    from .metrics import SegmentationMetrics
+    from .data import load_sequence, load_split
     from .model import load_checkpoint
     from .segdata import build_set
-    from .train import predict
+    from .train import predict, score_full_resolution
 
     run = Path(args.run).expanduser().resolve()
     model, cfg = load_checkpoint(run / "model.pt")
     root = _data_root(args.data) if args.data else Path(cfg["data"])
-    seqs = load_split(root, args.split)
+    seqs = [load_sequence(p) for p in load_split(root, args.split)]
     data = build_set(seqs, cfg["input"], cfg["factor"], progress=True)
     preds = predict(model, data.x)
-    by_name = {p.name: p for p in seqs}
-    metrics = SegmentationMetrics()
+    by_name = {s.name: s for s in seqs}
     save = Path(args.save_predictions).expanduser().resolve() if args.save_predictions else None
-    from .data import load_sequence
+    # scored at full resolution against the real labels
+    truth = {(name, k): (by_name[name].read_frame(k).label, None) for name, k in data.frames}
 
-    cache: dict = {}
-    for (name, k), p in zip(data.frames, preds, strict=True):
-        seq = cache.setdefault(name, load_sequence(by_name[name]))
-        label = seq.read_frame(k).label
-        full = cv2.resize(p, (label.shape[1], label.shape[0]), interpolation=cv2.INTER_NEAREST)
-        metrics.add(full, label)  # scored at full resolution against the real labels
-        if save is not None:
-            atomic_write_bytes(save / name / f"{k:010d}.png", encode_image(full))
-    res = metrics.result()
+    def save_png(key, full):
+        atomic_write_bytes(save / key[0] / f"{key[1]:010d}.png", encode_image(full))
+
+    res = score_full_resolution(preds, data.frames, truth,
+                                on_frame=save_png if save is not None else None)
     res.update({"split": args.split, "input": cfg["input"], "frames": len(data),
                 "data": str(root), "resolution": "full (predictions upsampled, nearest)"})
     out = run / f"metrics_{args.split}.json"

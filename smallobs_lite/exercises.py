@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .geometry import skew
+
 __all__ = ["EXERCISES", "CheckResult", "check", "hint", "solution", "stub", "exercise_names"]
 
 NOT_ATTEMPTED, WRONG, CORRECT = "not attempted", "wrong", "correct"
@@ -247,7 +249,7 @@ def _paper_typo(omega):
     # (1 - cos θ)/θ instead of /θ²: dimensionally wrong, right only at θ = 1 rad.
     w = np.asarray(omega, float)
     th = float(np.linalg.norm(w))
-    Wx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    Wx = skew(w)
     if th < 1e-8:
         return np.eye(3) + Wx
     return np.eye(3) + np.sin(th) / th * Wx + (1 - np.cos(th)) / th * Wx @ Wx
@@ -260,7 +262,7 @@ def _transposed_rotation(omega):
 def _nan_at_zero(omega):
     w = np.asarray(omega, float)
     th = float(np.linalg.norm(w))
-    Wx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    Wx = skew(w)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.eye(3) + np.sin(th) / th * Wx + (1 - np.cos(th)) / th**2 * Wx @ Wx
 

@@ -44,6 +44,18 @@ class SegmentationSet:
         return int(self.x.shape[0])
 
 
+def _network_input(image: np.ndarray, cm: np.ndarray | None, factor: int) -> np.ndarray:
+    """(C, h, w) float32: RGB area-downscaled to [0, 1], plus the max-downscaled map."""
+    import cv2
+
+    H, W = image.shape[:2]
+    img = cv2.resize(image, (W // factor, H // factor), interpolation=cv2.INTER_AREA)
+    chans = [img.astype(np.float32).transpose(2, 0, 1) / 255]
+    if cm is not None:
+        chans.append(downscale_max(cm, factor)[None].astype(np.float32))
+    return np.concatenate(chans, axis=0)
+
+
 def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 5.0,
               extrinsics=None, detector=None, temporal: str = "aggregation",
               progress: bool = False) -> SegmentationSet:
@@ -62,8 +74,6 @@ def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 
     temporal : with "rgb+cm+tp", "aggregation" (the paper's template matching) or
         "forward" (forward projection of past detections by odometry, Table 5's baseline).
     """
-    import cv2
-
     from .data import Sequence, load_sequence
     from .temporal import TemporalMap
 
@@ -88,17 +98,11 @@ def build_set(sequences, input: str = "rgb+cm", factor: int = 4, sigma: float = 
         cm = maps(fr, seq) if maps is not None else None  # in order: the history is kept
         if fr.label is None:
             continue
-        H, W = fr.image.shape[:2]
-        size = (W // factor, H // factor)
-        img = cv2.resize(fr.image, size, interpolation=cv2.INTER_AREA).astype(np.float32) / 255
-        chans = [img.transpose(2, 0, 1)]
-        if cm is not None:
-            chans.append(downscale_max(cm, factor)[None].astype(np.float32))
         lab = to_three_classes(fr.label, str(seq.path / "labels" / f"{k:010d}.png"))
         # An obstacle pixel anywhere in a block marks the block as obstacle (max-pooling the
         # class ids 0 < 1 < 2): small obstacles do not vanish at low resolution.
         ys.append(downscale_max(lab, factor).astype(np.int64))
-        xs.append(np.concatenate(chans, axis=0))
+        xs.append(_network_input(fr.image, cm, factor))
         frames.append((seq.name, int(k)))
     if not xs:
         raise ValueError("build_set: no labelled frame in the given sequences")
@@ -113,8 +117,6 @@ def frame_input(frame, calib, input: str = "rgb+cm", factor: int = 4, sigma: flo
 
     Explained in ``notebooks/08_your_own_data.ipynb``.
     """
-    import cv2
-
     from .breakpoints import obstacle_segments
     from .confidence import confidence_map
 
@@ -125,11 +127,9 @@ def frame_input(frame, calib, input: str = "rgb+cm", factor: int = 4, sigma: flo
     if (W, H) != (calib.width, calib.height):
         raise ValueError(f"frame image is {W}x{H} px but the calibration says "
                          f"{calib.width}x{calib.height}")
-    img = cv2.resize(frame.image, (W // factor, H // factor), interpolation=cv2.INTER_AREA)
-    chans = [img.astype(np.float32).transpose(2, 0, 1) / 255]
+    cm = None
     if input == "rgb+cm":
         mask = obstacle_segments(frame.points).mask if detector is None else \
             np.asarray(detector(frame.points), bool)
         cm = confidence_map(frame.points[mask], calib, sigma=sigma)
-        chans.append(downscale_max(cm, factor)[None].astype(np.float32))
-    return np.concatenate(chans, axis=0)
+    return _network_input(frame.image, cm, factor)

@@ -15,7 +15,8 @@ from .metrics import SegmentationMetrics
 from .model import CompactSegmenter, class_weights, train_step
 from .segdata import SegmentationSet
 
-__all__ = ["predict", "evaluate_set", "selection_score", "train_segmenter", "CropSampler"]
+__all__ = ["predict", "evaluate_set", "score_full_resolution", "selection_score",
+           "train_segmenter", "CropSampler"]
 
 
 def selection_score(metrics: dict, criterion: str = "f1") -> float:
@@ -98,6 +99,32 @@ def evaluate_set(model, data: SegmentationSet, device: str = "cpu") -> dict:
     m = SegmentationMetrics()
     for p, y in zip(predict(model, data.x, device=device), data.y, strict=True):
         m.add(p, y)
+    return m.result()
+
+
+def score_full_resolution(preds, frames, truth: dict, on_frame=None) -> dict:
+    """The paper's metrics of low-resolution predictions against full-resolution labels.
+
+    Parameters
+    ----------
+    preds : (N, h, w) class predictions; frames : their N ``(sequence name, frame)`` keys.
+    truth : ``{key: (label (H, W), instance_distance or None)}``; frames without an entry
+        are not scored.
+    on_frame : optional ``f(key, upsampled prediction)`` (e.g. to save it).
+
+    Predictions are upsampled to the label's size with nearest-neighbour interpolation.
+    """
+    import cv2
+
+    m = SegmentationMetrics()
+    for key, p in zip(frames, preds, strict=True):
+        if key not in truth:
+            continue
+        label, dist = truth[key]
+        full = cv2.resize(p, (label.shape[1], label.shape[0]), interpolation=cv2.INTER_NEAREST)
+        m.add(full, label, instance_distance=dist)
+        if on_frame is not None:
+            on_frame(key, full)
     return m.result()
 
 
