@@ -18,7 +18,11 @@ Choices stated once:
 * three reductions per frame: ``"hard"`` (the max: the paper), ``"smooth"`` (a log-mean-exp
   soft maximum, the default: the hard max sends gradient to one point only) and ``"mean"``;
 * the returned transform is the best one found on the full loss and never worse than
-  ``T_init``; what could not be observed is reported in ``flags``.
+  ``T_init``; what could not be observed is reported in ``flags``
+  (:func:`observability`: which directions of the correction move the points at all).
+
+All samples are packed into flat tensors (:mod:`smallobs_lite.calibration_loss`), so one
+step costs a few vectorised operations and every step uses every sample.
 
 Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
 """
@@ -31,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .calibration_loss import PackedSamples, distance_transform
 from .geometry import check_rigid, se3_inverse, so3_log, xi_to_matrix
 
 __all__ = [
@@ -38,12 +43,17 @@ __all__ = [
     "RefineResult",
     "distance_transform",
     "make_samples",
-    "hausdorff_values",
+    "PackedSamples",
+    "Objective",
     "hausdorff_loss",
     "refine_extrinsics",
     "extrinsic_error",
+    "axis_errors",
     "perturb",
     "LOSSES",
+    "observability",
+    "Observability",
+    "XI_NAMES",
 ]
 
 LOSSES = ("hard", "smooth", "mean")
@@ -58,6 +68,7 @@ class CalibSample:
     mask: np.ndarray  # (H, W) bool, annotated obstacle pixels
     dt: np.ndarray  # (H, W) float32 distance [px] to the nearest mask pixel (0 inside)
     index: int = -1
+    rings: np.ndarray | None = None  # (M,) ring of each point: groups points into segments
 
 
 @dataclass
@@ -75,16 +86,6 @@ class RefineResult:
     seconds: float = 0.0
     converged: bool = False
     flags: list[str] = field(default_factory=list)
-
-
-def distance_transform(mask: np.ndarray) -> np.ndarray:
-    """Euclidean distance [px] of every pixel to the nearest True pixel of ``mask``."""
-    from scipy.ndimage import distance_transform_edt
-
-    m = np.asarray(mask, dtype=bool)
-    if not m.any():
-        raise ValueError("distance_transform: the mask is empty")
-    return distance_transform_edt(~m).astype(np.float32)
 
 
 def make_samples(seq, frames=None, select: str = "detector", T_init=None,
@@ -141,10 +142,11 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             from .lidar_eval import frame_truth
 
             lab, _, _ = frame_truth(seq, k)
-            pts = fr.points[lab[:, 0] >= 2, :3]
+            chosen = lab[:, 0] >= 2
         else:
-            pts = fr.points[obstacle_segments(fr.points).mask, :3]
-        pts = np.asarray(pts, np.float64)
+            chosen = obstacle_segments(fr.points).mask
+        pts = np.asarray(fr.points[chosen, :3], np.float64)
+        rings = np.asarray(fr.points[chosen, 4]).astype(np.int64)
         pr = project(pts, calib, T_cam_lidar=T_init)
         ij = np.clip(np.round(pr.uv).astype(np.int64), 0, [W - 1, H - 1]) if len(pts) else \
             np.zeros((0, 2), np.int64)
@@ -154,7 +156,8 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             keep &= dist[ij[:, 1], ij[:, 0]] <= radius_px
         if pair == "union":
             if keep.sum() >= min_points:
-                out.append(CalibSample(points=pts[keep], mask=mask, dt=dist, index=int(k)))
+                out.append(CalibSample(points=pts[keep], mask=mask, dt=dist, index=int(k),
+                                       rings=rings[keep]))
             continue
         if select == "truth":
             # The synthetic per-point instance ids pair each point with its own obstacle.
@@ -168,7 +171,7 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
                 m = inst_img == i
                 if sel.sum() >= min_points and m.any():
                     out.append(CalibSample(points=pts[sel], mask=m, dt=distance_transform(m),
-                                           index=int(k)))
+                                           index=int(k), rings=rings[sel]))
             continue
         comp, n = obstacle_instances(mask)  # the metrics' instances (4-connectivity)
         dts = [distance_transform(comp == c) for c in range(1, n + 1)]
@@ -187,83 +190,8 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             sel = keep & (nearest == c) if len(pts) else keep
             if sel.sum() >= min_points:
                 out.append(CalibSample(points=pts[sel], mask=comp == c + 1, dt=dts[c],
-                                       index=int(k)))
+                                       index=int(k), rings=rings[sel]))
     return out
-
-
-def _torch():
-    import torch
-
-    return torch
-
-
-def hausdorff_values(points, dt, K, T, width: int, height: int, z_min: float = 0.5):
-    """Differentiable distance [px] of each projected point to the mask (torch).
-
-    Parameters
-    ----------
-    points : (M, 3) tensor, LiDAR frame; dt : (H, W) tensor distance transform.
-    K : (3, 3) tensor; T : (4, 4) tensor T_cam_lidar (may require grad).
-
-    Returns
-    -------
-    (M,) tensor: bilinear distance transform at the projection; plus the distance to the
-    image for points outside it; the image diagonal plus a forward pull for points behind
-    the camera.
-    """
-    torch = _torch()
-    Xc = points @ T[:3, :3].T + T[:3, 3]
-    z = Xc[:, 2]
-    front = z > z_min
-    zs = torch.where(front, z, torch.ones_like(z))
-    u = K[0, 0] * Xc[:, 0] / zs + K[0, 2]
-    v = K[1, 1] * Xc[:, 1] / zs + K[1, 2]
-    gx = 2.0 * (u + 0.5) / width - 1.0
-    gy = 2.0 * (v + 0.5) / height - 1.0
-    grid = torch.stack([gx, gy], dim=-1)[None, None]
-    sampled = torch.nn.functional.grid_sample(dt[None, None], grid.to(dt.dtype),
-                                              mode="bilinear", padding_mode="border",
-                                              align_corners=False)[0, 0, 0].to(points.dtype)
-    ex = torch.relu(-0.5 - u) + torch.relu(u - (width - 0.5))
-    ey = torch.relu(-0.5 - v) + torch.relu(v - (height - 0.5))
-    outside = torch.sqrt(ex * ex + ey * ey + 1e-12) - 1e-6
-    val = sampled + outside
-    diag = float(np.hypot(width, height))
-    behind = diag + (z_min - z) * K[0, 0]
-    return torch.where(front, val, behind)
-
-
-def _reduce(values, kind: str, beta: float):
-    torch = _torch()
-    if kind == "hard":
-        return values.max()
-    if kind == "mean":
-        return values.mean()
-    # Soft maximum: log-mean-exp lies between the mean and the max, and tends to the max
-    # as beta grows; every point receives some gradient.
-    n = values.numel()
-    return (torch.logsumexp(beta * values, dim=0) - np.log(n)) / beta
-
-
-def hausdorff_loss(samples, K, T, width: int, height: int, kind: str = "hard",
-                   beta: float = 0.5):
-    """Mean over frames of the per-frame reduction (``hard`` = directed Hausdorff) [px].
-
-    ``T`` may be a numpy array (returns a float) or a torch tensor (returns a tensor).
-    """
-    torch = _torch()
-    if kind not in LOSSES:
-        raise ValueError(f"loss: expected one of {LOSSES}, got {kind!r}")
-    as_float = not torch.is_tensor(T)
-    Tt = torch.as_tensor(np.asarray(T) if as_float else T, dtype=torch.float64)
-    Kt = torch.as_tensor(np.asarray(K), dtype=torch.float64)
-    total = 0.0
-    for s in samples:
-        vals = hausdorff_values(torch.as_tensor(s.points, dtype=torch.float64),
-                                torch.as_tensor(s.dt), Kt, Tt, width, height)
-        total = total + _reduce(vals, kind, beta)
-    loss = total / max(len(samples), 1)
-    return float(loss) if as_float else loss
 
 
 def extrinsic_error(T_est, T_true) -> tuple[float, float]:
@@ -276,6 +204,15 @@ def extrinsic_error(T_est, T_true) -> tuple[float, float]:
     rot = float(np.degrees(np.linalg.norm(so3_log(E[:3, :3]))))
     trans = float(100 * np.linalg.norm(np.asarray(T_est)[:3, 3] - np.asarray(T_true)[:3, 3]))
     return rot, trans
+
+
+def axis_errors(T_est, T_true) -> np.ndarray:
+    """(6,) absolute errors per axis of the camera frame: pitch, yaw, roll [deg] (the
+    rotation vector of ``T_est @ inv(T_true)``) and x, y, z translation [cm]."""
+    T_est, T_true = np.asarray(T_est), np.asarray(T_true)
+    E = T_est @ se3_inverse(T_true)
+    return np.abs(np.concatenate([np.degrees(so3_log(E[:3, :3])),
+                                  100 * (T_est[:3, 3] - T_true[:3, 3])]))
 
 
 def perturb(T, rng: np.random.Generator, max_deg: float = 2.0, max_cm: float = 10.0,
@@ -300,35 +237,117 @@ def _check_samples(samples) -> tuple[list, list[str]]:
             continue
         if not np.all(np.isfinite(s.points)):
             flags.append(f"frame {s.index}: non-finite points removed")
-            s = CalibSample(points=s.points[np.all(np.isfinite(s.points), axis=1)],
-                            mask=s.mask, dt=s.dt, index=s.index)
+            ok = np.all(np.isfinite(s.points), axis=1)
+            s = CalibSample(points=s.points[ok], mask=s.mask, dt=s.dt, index=s.index,
+                            rings=None if s.rings is None else np.asarray(s.rings)[ok])
             if len(s.points) == 0:
                 continue
         good.append(s)
     return good, flags
 
 
+def _torch():
+    import torch
+
+    return torch
+
+
+def _as_T(T):
+    torch = _torch()
+    as_float = not torch.is_tensor(T)
+    return (torch.as_tensor(np.asarray(T, dtype=np.float64)) if as_float else T), as_float
+
+
+def hausdorff_loss(samples, K, T, width: int, height: int, kind: str = "hard",
+                   beta: float = 0.5):
+    """Mean over samples of the per-sample reduction (``hard`` = directed Hausdorff) [px].
+
+    ``samples`` is a list of CalibSample or a :class:`PackedSamples`; ``T`` a numpy array
+    (returns a float) or a torch tensor (returns a tensor).
+    """
+    if kind not in LOSSES:
+        raise ValueError(f"loss: expected one of {LOSSES}, got {kind!r}")
+    packed = samples if isinstance(samples, PackedSamples) else \
+        PackedSamples(samples, width, height)
+    Tt, as_float = _as_T(T)
+    Kt = _torch().as_tensor(np.asarray(K, dtype=np.float64))
+    loss = packed.reduce(packed.terms(Kt, Tt).hausdorff, kind, beta)
+    return float(loss) if as_float else loss
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What the refinement minimises [px]:
+    ``hausdorff(kind) + centre * mean huber(centre offsets) + slack * softmin(-slack)``.
+
+    ``centre=0, slack=0`` is the paper's loss alone. ``huber`` [px]: where the centre term
+    turns from quadratic to linear (an occluded or truncated segment is an outlier).
+    ``slack_beta`` [1/px]: sharpness of the soft minimum of the vertical slacks (large:
+    the smallest slack only; small: their mean).
+    """
+
+    kind: str = "smooth"
+    beta: float = 0.5
+    centre: float = 0.0
+    slack: float = 0.0
+    huber: float = 2.0
+    slack_beta: float = 1.0
+
+    def __call__(self, packed: PackedSamples, K, T, weights=None, parts: bool = False):
+        torch = _torch()
+        t = packed.terms(K, T)
+        total = packed.reduce(t.hausdorff, self.kind, self.beta, weights)
+        out = {"hausdorff": total}
+        if self.centre and t.centre.numel():
+            c = torch.nn.functional.huber_loss(t.centre, torch.zeros_like(t.centre),
+                                               reduction="none", delta=self.huber)
+            if weights is not None:
+                w = weights[packed.sid[packed.seg_a]]
+                c_mean = (c * w).sum() / w.sum().clamp(min=1e-12)
+            else:
+                c_mean = c.mean()
+            out["centre"] = c_mean
+            total = total + self.centre * c_mean
+        if self.slack and t.slack.numel():
+            s = -self.slack_beta * t.slack
+            if weights is not None:
+                keep = weights[packed.sid] > 0
+                s = s[keep]
+            sm = (torch.logsumexp(s, 0) - np.log(s.numel())) / self.slack_beta
+            out["slack"] = sm
+            total = total + self.slack * sm
+        return (total, out) if parts else total
+
+
 def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "smooth",
-                      lr_rot: float = 2e-3, lr_trans: float = 5e-3, max_iters: int = 600,
-                      batch: int = 4, patience: int = 40, min_lr_factor: float = 0.02,
-                      beta: float = 0.5, seed: int = 0, eval_every: int = 10,
-                      select_loss: str | None = None, schedule: str = "rotation-first",
-                      max_rot_deg: float = 5.0, max_trans_m: float = 0.3) -> RefineResult:
-    """Refine ``T_init`` by minimising the Hausdorff projection loss with Adam.
+                      centre: float = 0.0, slack: float = 0.0, lr_rot: float = 2e-3,
+                      lr_trans: float = 5e-3, max_iters: int = 600, batch: int | None = None,
+                      patience: int = 40, min_lr_factor: float = 0.02, beta: float = 0.5,
+                      seed: int = 0, eval_every: int = 10, schedule: str = "rotation-first",
+                      max_rot_deg: float = 5.0, max_trans_m: float = 0.3,
+                      min_shift_px: float = 0.5, freeze_unobservable: bool = False,
+                      objective: Objective | None = None) -> RefineResult:
+    """Refine ``T_init`` by minimising the projection loss with Adam.
 
     Parameters
     ----------
-    samples : list of CalibSample (frames with points and obstacle masks).
+    samples : list of CalibSample (LiDAR obstacle points and their obstacle masks).
     K : (3, 3) intrinsics; T_init : (4, 4) initial T_cam_lidar (checked rigid).
     width, height : image size [px].
-    loss : "hard" (the paper's max), "smooth" (default) or "mean" — what Adam minimises.
+    loss : "hard" (the paper's max), "smooth" (default) or "mean": the per-sample
+        reduction of the Hausdorff term.
+    centre, slack : weights of the segment-centre and vertical-slack terms
+        (:class:`Objective`, :mod:`smallobs_lite.calibration_loss`). The default ``0, 0``
+        is the paper's loss alone, whose minimum is a whole region (every T that puts every
+        point inside its mask), not a point. The extra terms shrink that region in the
+        horizontal directions, but on the course data they did not lower the error that
+        remains (roll, chapter 05), so they are off by default.
     lr_rot, lr_trans : Adam step sizes for omega [rad] and nu [m]. Adam moves each
         parameter by about ``lr`` per step: the paper's 1e-5 would need ~1,700 steps per
         degree; here 2e-3 rad (0.11 deg) and 5 mm, halved when the full loss stalls for
         ``patience`` iterations, down to ``min_lr_factor`` of the start.
-    batch : frames per minibatch (drawn without replacement, seeded).
-    select_loss : the loss used to pick the best iterate and to compare with T_init
-        (default: the same as ``loss``).
+    batch : samples per minibatch (drawn without replacement, seeded); ``None`` (default)
+        uses all of them every step: the packed loss costs about the same either way.
     schedule : ``"rotation-first"`` (default, as the authors' code) — the first half of the
         iterations moves only the rotation, the second both; ``"joint"`` — both throughout.
         A translation error of t shifts an obstacle at depth Z by only f t / Z pixels, far
@@ -336,18 +355,30 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
         rotation error.
     max_rot_deg, max_trans_m : trust region of the correction (a coarse calibration is
         off by a few degrees and centimetres at most); steps are projected back into it.
+    min_shift_px : directions of the correction along which a step of 0.1 deg / 2 cm moves
+        no point by this many pixels (:func:`observability` at ``T_init``) are named in
+        ``flags``: the points cannot fix them to that tolerance (obstacles on the road
+        ahead leave roll about the optical axis and translation along it nearly free).
+    freeze_unobservable : keep those directions at ``T_init`` instead of letting the loss
+        move them. Off by default: on the course data, freezing left a larger reprojection
+        error on *other* frames than letting them move (chapter 05).
+    objective : an :class:`Objective` overriding ``loss``, ``beta``, ``centre``, ``slack``.
 
     Returns
     -------
-    RefineResult; its ``T`` never has a higher full loss than ``T_init``. ``flags`` lists
-    skipped frames and unobservable directions (e.g. collinear points: translation along
-    their line cannot be recovered).
+    RefineResult; its ``T`` never has a higher objective than ``T_init`` (``initial_loss``
+    and ``final_loss`` are that objective). ``flags`` lists skipped samples and
+    unobservable directions (e.g. collinear points: translation along their line cannot be
+    recovered).
     """
     torch = _torch()
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
     if schedule not in ("rotation-first", "joint"):
         raise ValueError(f"schedule: expected 'rotation-first' or 'joint', got {schedule!r}")
+    if batch is not None and batch < 1:
+        raise ValueError(f"batch: expected None or >= 1, got {batch}")
+    obj = objective or Objective(kind=loss, beta=beta, centre=centre, slack=slack)
     T0 = check_rigid(T_init, "T_init", tol=1e-4)
     K = np.asarray(K, dtype=np.float64)
     if K.shape != (3, 3):
@@ -363,14 +394,21 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
     if len(allp) < 3 or sv[1] < 1e-3 * max(sv[0], 1e-12):
         flags.append("points are collinear (or fewer than 3): translation along their line "
                      "and rotation about it are unobservable")
-    select_loss = select_loss or loss
     t_start = time.perf_counter()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
+    packed = PackedSamples(good, width, height)
+    proj_rot = proj_all = None
+    ob = observability(packed, K, T0, width, height, min_shift_px=min_shift_px)
+    how = "kept at T_init" if freeze_unobservable else "left free"
+    flags += [f"unobservable ({how}): {d}" for d in ob.unobservable]
+    if freeze_unobservable:
+        ob_rot = observability(packed, K, T0, width, height, min_shift_px=min_shift_px,
+                               coords=range(3, 6))
+        proj_all = (ob.scale, torch.as_tensor(ob.basis @ ob.basis.T))
+        proj_rot = (ob.scale, torch.as_tensor(ob_rot.basis @ ob_rot.basis.T))
     Kt = torch.as_tensor(K)
     T0t = torch.as_tensor(T0)
-    pts = [torch.as_tensor(s.points, dtype=torch.float64) for s in good]
-    dts = [torch.as_tensor(s.dt) for s in good]
     nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([{"params": [omega], "lr": lr_rot},
@@ -381,7 +419,8 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
         return xi_to_matrix_torch(torch.cat([nu, omega])) @ T0t
 
     def full_loss(T_np):
-        return hausdorff_loss(good, K, T_np, width, height, select_loss, beta)
+        with torch.no_grad():
+            return float(obj(packed, Kt, torch.as_tensor(T_np)))
 
     init_loss = full_loss(T0)
     res = RefineResult(T=T0.copy(), T_init=T0.copy(), initial_loss=init_loss,
@@ -391,18 +430,17 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
     order: list[int] = []
     switch = max_iters // 2 if schedule == "rotation-first" else 0
     max_rot = np.radians(max_rot_deg)
+    n = len(good)
     for it in range(1, max_iters + 1):
         opt.param_groups[1]["lr"] = 0.0 if it <= switch else opt.param_groups[1].get(
             "lr_on", lr_trans)
-        if len(order) < min(batch, len(good)):
-            order = list(rng.permutation(len(good)))
-        idx = [order.pop() for _ in range(min(batch, len(good)))]
-        T = current_T()
-        total = 0.0
-        for i in idx:
-            total = total + _reduce(hausdorff_values(pts[i], dts[i], Kt, T, width, height),
-                                    loss, beta)
-        batch_loss = total / len(idx)
+        weights = None
+        if batch is not None and batch < n:
+            if len(order) < batch:
+                order = list(rng.permutation(n))
+            weights = torch.zeros(n, dtype=torch.float64)
+            weights[[order.pop() for _ in range(batch)]] = 1.0
+        batch_loss = obj(packed, Kt, current_T(), weights)
         opt.zero_grad()
         batch_loss.backward()
         if not (torch.isfinite(nu.grad).all() and torch.isfinite(omega.grad).all()):
@@ -410,6 +448,12 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
             break
         opt.step()
         with torch.no_grad():  # project back into the trust region
+            if proj_all is not None:  # and onto the observable directions
+                sc, Pm = proj_rot if it <= switch else proj_all
+                sct = torch.as_tensor(sc)
+                xi = Pm @ (torch.cat([nu, omega]) / sct) * sct
+                nu.copy_(xi[:3])
+                omega.copy_(xi[3:])
             n_w, n_t = float(omega.norm()), float(nu.norm())
             if n_w > max_rot:
                 omega.mul_(max_rot / n_w)
@@ -444,3 +488,90 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
     if best_loss >= init_loss:
         res.flags.append("no improvement over T_init: T_init returned")
     return res
+
+
+#: Names of the six correction coordinates xi = (nu, omega), camera optical frame.
+XI_NAMES = ("translation x (right)", "translation y (down)", "translation z (forward)",
+            "pitch (rotation about camera x)", "yaw (rotation about camera y)",
+            "roll (rotation about the optical axis z)")
+
+
+@dataclass
+class Observability:
+    """Which corrections the points can resolve (:func:`observability`).
+
+    ``basis`` (6, k): orthonormal directions of the scaled correction ``xi / scale`` that
+    move some point by at least ``min_shift_px``; ``shifts`` (6,): for each singular
+    direction, the largest point displacement [px] it causes at one tolerance step;
+    ``directions`` (6, 6): the singular directions (columns, scaled units), most
+    observable first; ``unobservable``: the weak directions in words.
+    """
+
+    basis: np.ndarray
+    directions: np.ndarray
+    shifts: np.ndarray
+    scale: np.ndarray  # (6,) one tolerance step per coordinate [m, m, m, rad, rad, rad]
+    unobservable: list[str]
+
+    def project(self, xi: np.ndarray) -> np.ndarray:
+        """The part of a correction ``xi`` (6,) that lies in the observable subspace."""
+        a = np.asarray(xi, np.float64) / self.scale
+        return self.scale * (self.basis @ (self.basis.T @ a))
+
+
+def _describe(d: np.ndarray) -> str:
+    order = np.argsort(-np.abs(d))
+    terms = [f"{d[i]:+.2f} {XI_NAMES[i]}" for i in order if abs(d[i]) >= 0.25]
+    return " ".join(terms)
+
+
+def observability(samples, K, T, width: int, height: int, tol_deg: float = 0.1,
+                  tol_cm: float = 2.0, min_shift_px: float = 1.0,
+                  coords=range(6)) -> Observability:
+    """What the samples' points can tell about the extrinsics near ``T``.
+
+    The Jacobian of every projected point with respect to the correction xi (six
+    coordinates, scaled so that one unit is ``tol_cm`` of translation or ``tol_deg`` of
+    rotation) is decomposed by SVD. A singular direction counts as *observable* when one
+    tolerance step along it moves at least one point by ``min_shift_px`` pixels: a mask
+    edge is sharp to about a pixel, so a smaller shift cannot be told from the mask's
+    rasterisation. Typical result for obstacles on the road ahead: roll about the optical
+    axis and translation along it move every point by a fraction of a pixel.
+
+    ``coords`` restricts the analysis to some coordinates (e.g. ``range(3, 6)`` for the
+    rotation alone); the others count as fixed.
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+    """
+    torch = _torch()
+    from .geometry import xi_to_matrix_torch
+
+    coords = list(coords)
+    packed = samples if isinstance(samples, PackedSamples) else \
+        PackedSamples(samples, width, height)
+    scale = np.array([tol_cm / 100.0] * 3 + [np.radians(tol_deg)] * 3)
+    Kt = torch.as_tensor(np.asarray(K, np.float64))
+    Tt = torch.as_tensor(np.asarray(T, np.float64))
+
+    def uv(a):
+        xi = torch.zeros(6, dtype=torch.float64)
+        xi = xi.index_put((torch.as_tensor(coords),), a * torch.as_tensor(scale[coords]))
+        u, v, _, front = packed.project(Kt, xi_to_matrix_torch(xi) @ Tt)
+        return torch.stack([u[front], v[front]], 1).reshape(-1)
+
+    J = torch.autograd.functional.jacobian(uv, torch.zeros(len(coords), dtype=torch.float64))
+    J = J.numpy()
+    directions = np.zeros((6, len(coords)))
+    if J.size:
+        _, _, Vt = np.linalg.svd(J, full_matrices=False)
+        V = Vt.T
+    else:
+        V = np.eye(len(coords))
+    shifts = np.array([np.linalg.norm((J @ V[:, k]).reshape(-1, 2), axis=1).max()
+                       if J.size else 0.0 for k in range(V.shape[1])])
+    directions[coords] = V
+    obs = shifts >= min_shift_px
+    unobs = [f"{_describe(directions[:, k])} (moves points by at most {shifts[k]:.2f} px "
+             f"per {tol_deg:g} deg / {tol_cm:g} cm)" for k in np.flatnonzero(~obs)]
+    return Observability(basis=directions[:, obs], directions=directions, shifts=shifts,
+                         scale=scale, unobservable=unobs)

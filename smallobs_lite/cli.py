@@ -71,7 +71,7 @@ def _parse_frames(text: str | None, seq) -> list[int] | None:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .calibration import extrinsic_error, make_samples, refine_extrinsics
+    from .calibration import axis_errors, extrinsic_error, make_samples, refine_extrinsics
     from .data import load_sequence
 
     seq = load_sequence(args.sequence)
@@ -97,8 +97,11 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if (seq.path / "ground_truth").is_dir() and args.init == "coarse":
         for name, T in (("before", T0), ("after", res.T)):
             rot, trans = extrinsic_error(T, c.T_cam_lidar)
+            ax = axis_errors(T, c.T_cam_lidar)
             print(f"{name:<10} rotation error {rot:.3f} deg, translation error {trans:.2f} cm "
                   "(synthetic: true extrinsics known)")
+            print(f"{'':<10} per axis: pitch {ax[0]:.3f} yaw {ax[1]:.3f} roll {ax[2]:.3f} deg; "
+                  f"x {ax[3]:.2f} y {ax[4]:.2f} z {ax[5]:.2f} cm")
     for f in res.flags:
         print(f"note       {f}")
     if out is not None:

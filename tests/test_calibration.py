@@ -11,9 +11,12 @@ from scipy.spatial.transform import Rotation
 
 from smallobs_lite.calibration import (
     CalibSample,
+    PackedSamples,
     distance_transform,
     extrinsic_error,
     hausdorff_loss,
+    make_samples,
+    observability,
     perturb,
     refine_extrinsics,
 )
@@ -29,14 +32,15 @@ class _Cal:
         self.K, self.T_cam_lidar, self.width, self.height, self.distortion = K, T, W, H, None
 
 
-def box_scene(T_true, n_boxes=12, seed=0):
-    """Boxes on a ground plane 1.7 m below the LiDAR, 4-30 m ahead; one sample per box:
-    points on the box faces and the box's exact mask in the image."""
+def box_scene(T_true, n_boxes=12, seed=0, spread=0.4):
+    """Boxes on a ground plane 1.7 m below the LiDAR, 4-30 m ahead and within
+    ``spread * x`` of the axis sideways; one sample per box: points on the box faces and
+    the box's exact mask in the image."""
     rng = np.random.default_rng(seed)
     samples = []
     for i in range(n_boxes):
         x = rng.uniform(4, 30)
-        y = rng.uniform(-0.4, 0.4) * x
+        y = rng.uniform(-spread, spread) * x
         size = rng.uniform(0.2, 0.5, 3)
         corners = np.array([[x + sx * size[0], y + sy * size[1], -1.7 + sz * size[2]]
                             for sx in (0, 1) for sy in (-0.5, 0.5) for sz in (0, 1)])
@@ -52,7 +56,8 @@ def box_scene(T_true, n_boxes=12, seed=0):
         zs = -1.7 + np.array([0.3, 0.9]) * size[2]
         pts = np.array([[x, yy, zz] for zz in zs for yy in ys])
         samples.append(CalibSample(points=pts, mask=mask.astype(bool),
-                                   dt=distance_transform(mask.astype(bool)), index=i))
+                                   dt=distance_transform(mask.astype(bool)), index=i,
+                                   rings=np.repeat([0, 1], len(ys))))
     return samples
 
 
@@ -146,3 +151,63 @@ def test_points_outside_and_behind_are_penalised():
     assert hausdorff_loss([behind], K, T_TRUE, W, H, "hard") > diag
     far_out = hausdorff_loss([outside], K, T_TRUE, W, H, "hard")
     assert far_out > float(s[0].dt.max()) * 0.5
+
+
+def _roll(T, deg):
+    xi = np.zeros(6)
+    xi[5] = np.radians(deg)
+    from smallobs_lite.geometry import xi_to_matrix
+
+    return xi_to_matrix(xi) @ T
+
+
+def test_observability_names_roll_when_obstacles_are_all_ahead():
+    narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.02)
+    wide = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.4)
+    # At this half-size test camera (f = 350 px) a 0.1 deg roll moves the spread-out
+    # boxes by ~0.2 px and the boxes straight ahead by ~0.04 px.
+    o_n = observability(narrow, K, T_TRUE, W, H, min_shift_px=0.2)
+    o_w = observability(wide, K, T_TRUE, W, H, min_shift_px=0.2)
+    assert o_w.unobservable == [] and o_w.basis.shape == (6, 6)
+    assert o_n.basis.shape[1] <= 5
+    assert o_n.unobservable[-1].startswith(("+0.9", "-0.9")) and "roll" in \
+        o_n.unobservable[-1].split("(moves")[0], o_n.unobservable
+    assert o_n.shifts[-1] < o_w.shifts[-1] / 3
+    # A correction inside the observable subspace is its own projection.
+    xi = o_w.scale * o_w.basis[:, 0]
+    np.testing.assert_allclose(o_w.project(xi), xi, atol=1e-12)
+
+
+def test_freezing_keeps_an_unobservable_roll_where_it_started():
+    narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.02)
+    T0 = _roll(T_TRUE, 1.0)
+    res = refine_extrinsics(narrow, K, T0, W, H, max_iters=200, freeze_unobservable=True)
+    assert any("unobservable (kept at T_init)" in f and "roll" in f for f in res.flags)
+    E = res.T @ np.linalg.inv(T_TRUE)
+    roll = np.degrees(Rotation.from_matrix(E[:3, :3]).as_rotvec())[2]
+    assert abs(roll - 1.0) < 0.05, roll
+    free = refine_extrinsics(narrow, K, T0, W, H, max_iters=200)
+    assert any("unobservable (left free)" in f for f in free.flags)
+
+
+def test_segment_centres_are_zero_at_the_true_extrinsics():
+    """On the synthetic world, a scan line's two end points straddle its obstacle's row:
+    the centre offset is ~0 px at the true T and follows a yaw error (0.3 deg = 3.7 px)."""
+    from smallobs_lite.datasets import sample_sequence
+
+    seq = sample_sequence("test", 0)
+    c = seq.calibration
+    samples = make_samples(seq, select="truth", T_init=c.T_cam_lidar)
+    packed = PackedSamples(samples, c.width, c.height)
+    assert packed.n_segments >= 10
+    Kt = torch.tensor(c.K)
+    at_true = packed.terms(Kt, torch.tensor(c.T_cam_lidar)).centre.numpy()
+    xi = np.zeros(6)
+    xi[4] = np.radians(0.3)
+    from smallobs_lite.geometry import xi_to_matrix
+
+    shifted = packed.terms(Kt, torch.tensor(xi_to_matrix(xi) @ c.T_cam_lidar)).centre.numpy()
+    assert np.median(np.abs(at_true)) < 0.6, at_true
+    assert np.median(np.abs(shifted)) > 2.5, shifted
+    slack = packed.terms(Kt, torch.tensor(c.T_cam_lidar)).slack.numpy()
+    assert slack.min() > -1.0  # inside up to the pixel-centre rasterisation

@@ -1,0 +1,222 @@
+"""The losses of the extrinsics refinement, for all samples at once (torch).
+
+Every sample (one annotated obstacle of one frame, or one frame) brings LiDAR points and a
+mask. :class:`PackedSamples` stores them in flat tensors, so that one refinement step is a
+few vectorised operations whatever the number of samples:
+
+* the distance transform of each mask, cropped to the mask's box plus ``margin`` px and
+  sampled bilinearly at the projected points (a point outside the crop gets the value at
+  the crop border plus its distance to the border: exact straight out from the mask, an
+  over-estimate of at most ~40 % diagonally, and exact wherever the loss is small);
+* the mask's extent per row (leftmost and rightmost pixel) and per column (top and bottom
+  pixel), interpolated linearly at a projected position;
+* for each LiDAR segment (the points of one ring on one obstacle) its two extreme-azimuth
+  points: where the scan line enters and leaves the obstacle.
+
+Three quantities come out of :meth:`PackedSamples.terms`:
+
+``hausdorff``
+    per point, the distance [px] of its projection to the mask, 0 inside: the paper's
+    directed Hausdorff term (reduced per sample by max, soft max or mean).
+``centre``
+    per segment, the horizontal offset [px] between the middle of its two end points and
+    the middle of the mask's row where they project. A scan line that crosses an obstacle
+    enters and leaves it within one azimuth step of its two edges, so at the true extrinsics
+    this offset is zero up to a fraction of a step, with no sign preferred.
+``slack``
+    per point, its vertical distance [px] inside the mask's column (negative outside):
+    ``min(v - top(u), bottom(u) - v)``.
+
+Why the two extra terms: the Hausdorff term is zero as soon as every point is inside its
+mask, so every T in that region is a minimum and the optimiser stops wherever it first
+enters it. ``centre`` pins the horizontal directions to a point, and maximising the smallest
+``slack`` (a soft minimum over all points) puts the vertical directions in the middle of the
+region instead of at its edge.
+
+Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["distance_transform", "PackedSamples", "Terms"]
+
+
+def distance_transform(mask: np.ndarray) -> np.ndarray:
+    """Euclidean distance [px] of every pixel to the nearest True pixel of ``mask``.
+
+    Parameters
+    ----------
+    mask : (H, W) bool. Returns (H, W) float32, 0 on the mask.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    m = np.asarray(mask, dtype=bool)
+    if not m.any():
+        raise ValueError("distance_transform: the mask is empty")
+    return distance_transform_edt(~m).astype(np.float32)
+
+
+def _extent(mask: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """First and last True index along ``axis`` for every line of ``mask`` (rows for
+    axis=1, columns for axis=0); lines without a True pixel are interpolated from their
+    neighbours (beyond the ends: the end value)."""
+    has = mask.any(axis=axis)
+    n = mask.shape[axis]
+    first = np.argmax(mask, axis=axis).astype(np.float64)
+    last = (n - 1 - np.argmax(np.flip(mask, axis=axis), axis=axis)).astype(np.float64)
+    idx = np.arange(len(has))
+    good = np.flatnonzero(has)
+    return (np.interp(idx, good, first[good]), np.interp(idx, good, last[good]))
+
+
+class Terms:
+    """Per-point and per-segment values for one T (torch tensors, see the module)."""
+
+    def __init__(self, hausdorff, centre, slack):
+        self.hausdorff, self.centre, self.slack = hausdorff, centre, slack
+
+
+class PackedSamples:
+    """All samples of a refinement in flat tensors.
+
+    Parameters
+    ----------
+    samples : list of CalibSample (points (M, 3) LiDAR frame, mask (H, W) bool, dt).
+    width, height : image size [px].
+    margin : crop margin [px] around each mask's box.
+    """
+
+    def __init__(self, samples, width: int, height: int, margin: int = 64):
+        import torch
+
+        self.width, self.height = int(width), int(height)
+        self.n = len(samples)
+        pts, sid, flat, geo, rows, cols, seg_a, seg_b = [], [], [], [], [], [], [], []
+        off_dt = off_r = off_c = n_pts = 0
+        for i, s in enumerate(samples):
+            ys, xs = np.nonzero(s.mask)
+            x0, x1 = max(xs.min() - margin, 0), min(xs.max() + margin, width - 1)
+            y0, y1 = max(ys.min() - margin, 0), min(ys.max() + margin, height - 1)
+            # Bilinear lookup needs two samples per axis.
+            x1, y1 = max(x1, min(x0 + 1, width - 1)), max(y1, min(y0 + 1, height - 1))
+            crop = np.asarray(s.dt[y0:y1 + 1, x0:x1 + 1], np.float32)
+            m = s.mask[y0:y1 + 1, x0:x1 + 1]
+            h, w = crop.shape
+            left, right = _extent(m, axis=1)
+            top, bottom = _extent(m, axis=0)
+            flat.append(crop.ravel())
+            rows.append(np.stack([left + x0, right + x0], 1))
+            cols.append(np.stack([top + y0, bottom + y0], 1))
+            geo.append((x0, y0, w, h, off_dt, off_r, off_c))
+            off_dt, off_r, off_c = off_dt + h * w, off_r + h, off_c + w
+            p = np.asarray(s.points, np.float64)[:, :3]
+            pts.append(p)
+            sid.append(np.full(len(p), i))
+            rings = getattr(s, "rings", None)
+            if rings is not None and len(p):
+                az = np.arctan2(p[:, 1], p[:, 0])
+                for r in np.unique(rings):
+                    j = np.flatnonzero(rings == r)
+                    seg_a.append(n_pts + j[np.argmax(az[j])])
+                    seg_b.append(n_pts + j[np.argmin(az[j])])
+            n_pts += len(p)
+        g = np.array(geo, np.int64).reshape(-1, 7)
+        sid = np.concatenate(sid) if sid else np.zeros(0, np.int64)
+        t = torch.as_tensor
+        self.points = t(np.vstack(pts) if pts else np.zeros((0, 3)))
+        self.sid = t(sid.astype(np.int64))
+        self.counts = t(np.bincount(sid, minlength=self.n).astype(np.float64))
+        self.dt = t(np.concatenate(flat) if flat else np.zeros(0, np.float32)).double()
+        self.rows = t(np.vstack(rows) if rows else np.zeros((0, 2)))
+        self.cols = t(np.vstack(cols) if cols else np.zeros((0, 2)))
+        gp = g[sid] if len(sid) else np.zeros((0, 7), np.int64)
+        self._g = {k: t(gp[:, j]) for j, k in enumerate(("x0", "y0", "w", "h", "dt", "r", "c"))}
+        self.seg_a = t(np.array(seg_a, np.int64))
+        self.seg_b = t(np.array(seg_b, np.int64))
+
+    @property
+    def n_segments(self) -> int:
+        return int(self.seg_a.numel())
+
+    def project(self, K, T, z_min: float = 0.5):
+        """Pixel coordinates (u, v), depth z and the in-front mask of every point."""
+        import torch
+
+        Xc = self.points @ T[:3, :3].T + T[:3, 3]
+        z = Xc[:, 2]
+        front = z > z_min
+        zs = torch.where(front, z, torch.ones_like(z))
+        return K[0, 0] * Xc[:, 0] / zs + K[0, 2], K[1, 1] * Xc[:, 1] / zs + K[1, 2], z, front
+
+    def terms(self, K, T, z_min: float = 0.5) -> Terms:
+        """The three quantities of the module docstring at ``T`` (torch, differentiable)."""
+        import torch
+
+        g = self._g
+        u, v, z, front = self.project(K, T, z_min)
+        lx, ly = u - g["x0"], v - g["y0"]
+        wm1, hm1 = (g["w"] - 1).to(u.dtype), (g["h"] - 1).to(u.dtype)
+        cx = torch.minimum(torch.clamp(lx, min=0.0), wm1)
+        cy = torch.minimum(torch.clamp(ly, min=0.0), hm1)
+        ix = torch.minimum(cx.detach().floor(), wm1 - 1).long()
+        iy = torch.minimum(cy.detach().floor(), hm1 - 1).long()
+        fx, fy = cx - ix, cy - iy
+        base = g["dt"] + iy * g["w"] + ix
+        d00, d01 = self.dt[base], self.dt[base + 1]
+        d10, d11 = self.dt[base + g["w"]], self.dt[base + g["w"] + 1]
+        bil = (d00 * (1 - fx) + d01 * fx) * (1 - fy) + (d10 * (1 - fx) + d11 * fx) * fy
+        out = torch.sqrt((lx - cx) ** 2 + (ly - cy) ** 2 + 1e-12) - 1e-6
+        diag = float(np.hypot(self.width, self.height))
+        hd = torch.where(front, bil + out, diag + (z_min - z) * K[0, 0])
+
+        # Column extent at the projected column, row extent at the segment's mean row.
+        top = _interp(self.cols[:, 0], g["c"], cx, wm1)
+        bottom = _interp(self.cols[:, 1], g["c"], cx, wm1)
+        slack = torch.where(front, torch.minimum(v - top, bottom - v), -hd)
+        a, b = self.seg_a, self.seg_b
+        if a.numel():
+            vm = 0.5 * (cy[a] + cy[b])
+            mid = 0.5 * (_interp(self.rows[:, 0], g["r"][a], vm, hm1[a])
+                         + _interp(self.rows[:, 1], g["r"][a], vm, hm1[a]))
+            centre = 0.5 * (u[a] + u[b]) - mid
+        else:
+            centre = u.new_zeros(0)
+        return Terms(hd, centre, slack)
+
+    def reduce(self, values, kind: str, beta: float, weights=None):
+        """Per-sample reduction of per-point ``values`` ("hard" max, "smooth" log-mean-exp,
+        "mean"), averaged over samples (``weights``: (n,) sample weights, e.g. a
+        minibatch indicator)."""
+        import torch
+
+        n = self.n
+        if kind == "mean":
+            per = torch.zeros(n, dtype=values.dtype).index_add(0, self.sid, values) / \
+                self.counts.clamp(min=1)
+        else:
+            mx = torch.full((n,), -np.inf, dtype=values.dtype).scatter_reduce(
+                0, self.sid, values, "amax", include_self=True)
+            if kind == "hard":
+                per = mx
+            else:
+                # Soft maximum: log-mean-exp lies between the mean and the max and tends
+                # to the max as beta grows; every point receives some gradient.
+                m = mx.detach()
+                e = torch.exp(beta * (values - m[self.sid]))
+                s = torch.zeros(n, dtype=values.dtype).index_add(0, self.sid, e)
+                per = m + torch.log(s / self.counts.clamp(min=1)) / beta
+        if weights is None:
+            return per.mean()
+        return (per * weights).sum() / weights.sum()
+
+
+def _interp(table, offset, x, xmax):
+    """Linear interpolation of ``table[offset + x]`` for fractional ``x`` in [0, xmax]."""
+    import torch
+
+    i0 = torch.minimum(x.detach().floor(), torch.clamp(xmax - 1, min=0)).long()
+    f = x - i0
+    i1 = torch.minimum(i0 + 1, xmax.long())
+    return table[offset + i0] * (1 - f) + table[offset + i1] * f
