@@ -297,6 +297,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         "data": str(root), "test_frames_scored": len(truth),
         "extrinsics": refined, "results": results, "timing": timing,
         "machine": {"python": platform.python_version(), "platform": platform.platform()},
+        "code": _code_version(),
     }
     if out is not None:
         out = Path(out).expanduser().resolve()
@@ -304,6 +305,24 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
                            (json.dumps(record, indent=1, default=float) + "\n").encode())
         atomic_write_bytes(out / "ablation.md", format_tables(record).encode())
     return record
+
+
+def _code_version() -> str:
+    """The git commit of the package's checkout (``+dirty`` with local changes), or the
+    installed version: which code made a result."""
+    import subprocess
+
+    from . import __version__
+
+    here = str(Path(__file__).resolve().parent)
+    try:
+        head = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True, timeout=10, check=True)
+        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain", "--", "."],
+                               capture_output=True, text=True, timeout=10, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return f"smallobs_lite {__version__}"
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def _pm(entry: dict, k: str) -> str:
@@ -334,7 +353,8 @@ def format_tables(record: dict) -> str:
              f"{s['iters']} iterations of {s['batch']} crops {tuple(s['crop'])} at 1/"
              f"{s['factor']} resolution, model selection on the validation split "
              f"({s['select']}). Paper: DeepLabV3+ on the real dataset.", "",
-             f"Made by `{_command(s)}`.", ""]
+             f"Made by `{_command(s)}`" + (f" at commit {record['code']}."
+                                             if record.get("code") else "."), ""]
     for title, rows in TABLES.items():
         rows = [(lab, c) for lab, c in rows if c in res]
         if not rows:

@@ -83,12 +83,18 @@ class RingScan:
     G: np.ndarray  # (M,) int8 gradient sign of the breakpoints, 0 elsewhere
     G_raw: np.ndarray  # (M,) int8 before echo suppression
     evaluated: np.ndarray  # (M,) bool: a prediction was made for this return
-    prev: np.ndarray  # (M,) int64 position of the previous return in the ring (circular)
     ring_ids: np.ndarray  # (R,) ring ids present
     start: np.ndarray  # (R,) first position of each ring
     end: np.ndarray  # (R,) one past the last position
     theta: float  # azimuth step used [rad]
     n_points: int  # rows of the input
+
+    @property
+    def prev(self) -> np.ndarray:
+        """(M,) int64 position of the previous return in the ring (circular)."""
+        prev = np.arange(-1, self.index.size - 1, dtype=np.int64)
+        prev[self.start] = self.end - 1
+        return prev
 
 
 def _measured_step(ring: np.ndarray, az: np.ndarray) -> float:
@@ -108,6 +114,32 @@ def _measured_step(ring: np.ndarray, az: np.ndarray) -> float:
         d = d[:: d.size // 1024]
     d = np.sort(d)
     return float(d[d.size // 2])
+
+
+def _ring_bounds(ring: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First and one-past-last positions of each ring in a ring-sorted array."""
+    m = ring.size
+    if m == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    change = np.flatnonzero(ring[1:] != ring[:-1]) + 1
+    start = np.concatenate([[0], change]).astype(np.int64)
+    return start, np.append(start[1:], m).astype(np.int64)
+
+
+def _range32(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Range [m] of float32 coordinates, float32 (the loop reference uses the same)."""
+    r = x * x
+    r += y * y
+    r += z * z
+    return np.sqrt(r, out=r)
+
+
+def _shifted(a: np.ndarray, start: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """``a`` at the previous position of each ring, circularly: ``a[prev]``."""
+    out = np.empty_like(a)
+    out[1:] = a[:-1]
+    out[start] = a[last]
+    return out
 
 
 def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
@@ -155,64 +187,91 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
     # sorting run on half the memory. The prediction itself is computed in float64.
     x, y, z = (np.ascontiguousarray(P[:, i], dtype=np.float32) for i in range(3))
     ring_all = np.asarray(P[:, 4], dtype=np.float32)
-    rng_all = np.sqrt(x * x + y * y + z * z)
+    rng_all = _range32(x, y, z)
     ok = np.isfinite(rng_all) & np.isfinite(ring_all) & (rng_all > 0)
     if ok.all():
-        idx = np.arange(n)
+        idx = None  # every row is valid: positions index the rows directly
         ring = ring_all.astype(np.int64)
-        az = np.arctan2(y, x).astype(np.float64)
+        az32 = np.arctan2(y, x)
     else:
-        idx = np.nonzero(ok)[0]
+        idx = np.flatnonzero(ok)
         ring = ring_all[idx].astype(np.int64)
-        az = np.arctan2(y[idx], x[idx]).astype(np.float64)
-    # Sort by (ring, azimuth) with one key: ring * 8 + azimuth + pi (the azimuth term is
-    # < 8). A stable sort by ring first, then a stable (run-aware) sort of the key, is
-    # linear time for scans in the sensor's firing order and ~15x faster than lexsort.
-    small_ids = ring.size == 0 or ring.max() < 32767
+        az32 = np.arctan2(y[idx], x[idx])
+    # Sort by (ring, azimuth): a stable radix sort of the (small) ring ids, then a stable
+    # run-aware sort of ring * 8 + azimuth + pi (the azimuth term is < 8), which is linear
+    # time for scans in the sensor's firing order and ~15x faster than lexsort. Ring ids
+    # of the sorted scan follow from the counts, without a gather.
+    small_ids = ring.size == 0 or (ring.min() >= 0 and ring.max() < 32767)
     by_ring = np.argsort(ring.astype(np.int16) if small_ids else ring, kind="stable")
-    key = ring[by_ring] * 8.0 + (az[by_ring] + np.pi)
-    order = by_ring[np.argsort(key, kind="stable")]
-    idx, ring, az = idx[order], ring[order], az[order]
+    if small_ids:
+        counts = np.bincount(ring, minlength=1)
+        ring_ids = np.flatnonzero(counts)
+        ring = np.repeat(ring_ids, counts[ring_ids])
+        end = np.cumsum(counts[ring_ids])
+        start, end = end - counts[ring_ids], end
+    else:
+        ring = ring.take(by_ring)
+        start, end = _ring_bounds(ring)
+    az_br = az32.take(by_ring).astype(np.float64)
+    key = ring * 8.0
+    key += az_br
+    key += np.pi
+    within = np.argsort(key, kind="stable")
+    order = by_ring.take(within)
+    az = az_br.take(within)
+    idx = order if idx is None else idx.take(order)
     theta = np.radians(theta_deg) if theta_deg is not None else _measured_step(ring, az)
-    # Duplicates: same ring, azimuth within theta/2 of the previous return.
-    if idx.size > 1:
-        dup = np.empty(idx.size, dtype=bool)
-        dup[0] = False
-        np.logical_and(ring[1:] == ring[:-1], np.diff(az) < theta / 2, out=dup[1:])
-        if dup.any():
-            idx, ring, az = idx[~dup], ring[~dup], az[~dup]
-    d = rng_all[idx].astype(np.float64)
     m = idx.size
-    change = np.nonzero(ring[1:] != ring[:-1])[0] + 1
-    start = np.concatenate([[0], change]).astype(np.int64) if m else np.zeros(0, np.int64)
-    end = np.append(start[1:], m).astype(np.int64)
+    # Duplicates: same ring, azimuth within theta/2 of the previous return.
+    if m > 1:
+        dup = np.empty(m, dtype=bool)
+        dup[0] = False
+        np.less(np.diff(az), theta / 2, out=dup[1:])
+        dup[start] = False
+        if dup.any():
+            keep = ~dup
+            idx, ring, az = idx[keep], ring[keep], az[keep]
+            m = idx.size
+            start, end = _ring_bounds(ring)
+    d = rng_all.take(idx).astype(np.float64)
     ring_ids = ring[start]
     length = end - start
-    # Circular neighbours inside each ring: the previous position, wrapping at ring starts.
-    prev1 = np.arange(-1, m - 1, dtype=np.int64)
-    prev1[start] = end - 1
-    prev2 = prev1[prev1]
+    # Circular neighbours inside each ring: values at the previous position are a shifted
+    # copy with the ring starts patched, several times cheaper than a gather through an
+    # index array (RingScan.prev).
+    last = end - 1
     two_pi = 2 * np.pi
-    g1 = az - az[prev1]
-    g1[g1 < 0] += two_pi
-    g2 = g1[prev1]
+    g1 = _shifted(az, start, last)
+    np.subtract(az, g1, out=g1)
+    wrap = g1[start]
+    g1[start] = np.where(wrap < 0, wrap + two_pi, wrap)
+    g2 = _shifted(g1, start, last)
     limit = gap_factor * theta
-    evaluated = np.repeat(length >= 3, length) & (g1 > 0) & (g1 <= limit) & (g2 > 0) & (
-        g2 <= limit)
-    # predict_range inlined: the hot path of the chapter's sliders.
-    d1, d2 = d[prev1], d[prev2]
-    denom = (2.0 * np.cos(theta)) * d2 - d1
-    finite = denom > 0
-    dev = np.full(m, -np.inf)
-    np.subtract(d, d2 * d1 / np.where(finite, denom, 1.0), out=dev, where=finite)
-    is_bp = evaluated & (np.abs(dev) >= d_th)
-    G_raw = np.where(is_bp, np.sign(dev), 0).astype(np.int8)
+    evaluated = (g1 > 0) & (g1 <= limit) & (g2 > 0) & (g2 <= limit)
+    short = length < 3
+    if short.any():
+        evaluated &= ~np.repeat(short, length)
+    # predict_range inlined: the hot path of the chapter's sliders. The gap arrays are
+    # dead now and hold the denominator and the deviation: every fresh 200 kB array costs
+    # page faults, a third of this function's time before they were reused.
+    d1 = _shifted(d, start, last)
+    d2 = _shifted(d1, start, last)
+    denom = np.multiply(d2, 2.0 * np.cos(theta), out=g2)
+    denom -= d1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dev = np.multiply(d2, d1, out=g1)
+        dev /= denom
+        np.subtract(d, dev, out=dev)
+    dev[denom <= 0] = -np.inf  # the line never meets the ray: a step towards the sensor
+    G_raw = (dev >= d_th).view(np.int8) - (dev <= -d_th).view(np.int8)
+    G_raw *= evaluated
     G = G_raw.copy()
     if suppress_echoes and m:
-        echo = (G_raw != 0) & (G_raw[prev1] == -G_raw) & (np.abs(d - d[prev1]) < d_th)
+        step = np.abs(np.subtract(d, d1, out=d2), out=d2)
+        echo = (G_raw != 0) & (_shifted(G_raw, start, last) == -G_raw) & (step < d_th)
         G[echo] = 0
     return RingScan(index=idx, ring=ring, azimuth=az, range=d, G=G, G_raw=G_raw,
-                    evaluated=evaluated, prev=prev1, ring_ids=ring_ids,
+                    evaluated=evaluated, ring_ids=ring_ids,
                     start=start.astype(np.int64), end=end, theta=float(theta), n_points=n)
 
 
@@ -246,9 +305,9 @@ def breakpoints_loop(points, d_th: float = 0.4, theta_deg: float | None = None,
     import math
 
     P = np.asarray(points)
-    xyz = np.asarray(P[:, :3], dtype=np.float32)
-    rng32 = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))  # the same float32 ranges
-    az32 = np.arctan2(xyz[:, 1], xyz[:, 0])
+    x, y, z = (np.ascontiguousarray(P[:, i], dtype=np.float32) for i in range(3))
+    rng32 = _range32(x, y, z)  # the same float32 ranges and azimuths
+    az32 = np.arctan2(y, x)
     rings: dict[int, list] = {}
     for i in range(P.shape[0]):
         r, ring = float(rng32[i]), float(P[i, 4])
@@ -312,10 +371,11 @@ def _pairs(rs: RingScan, use: np.ndarray):
         e = np.zeros(0, np.int64)
         return e, e, np.zeros(0)
     r = rs.ring[bp]
-    nxt = np.append(bp[1:], -1)
-    last_of_ring = np.append(r[1:] != r[:-1], True)
+    nxt = np.concatenate([bp[1:], [-1]])
+    change = r[1:] != r[:-1]
+    last_of_ring = np.concatenate([change, [True]])
     # The last breakpoint of a ring pairs with the ring's first one (360-degree wrap).
-    first_idx = np.nonzero(np.insert(r[1:] != r[:-1], 0, True))[0]
+    first_idx = np.flatnonzero(np.concatenate([[True], change]))
     ring_first = np.repeat(bp[first_idx], np.diff(np.append(first_idx, bp.size)))
     B = np.where(last_of_ring, ring_first, nxt)
     A = bp
@@ -343,7 +403,8 @@ def _interval_mask(rs: RingScan, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         np.add.at(diff, rs.end[r], -1)
         np.add.at(diff, rs.start[r], 1)
         np.add.at(diff, B[wrap], -1)
-    return np.cumsum(diff[:-1]) > 0
+    # Intervals never overlap (consecutive breakpoints), so an int8 running sum is exact.
+    return np.cumsum(diff[:-1].astype(np.int8), dtype=np.int8) > 0
 
 
 def _curb_bounds(rs: RingScan, points: np.ndarray, plane: np.ndarray | None,
@@ -588,6 +649,21 @@ class Segments:
         return int(self.ring.size)
 
 
+def _segment_sums(values: np.ndarray, A, B, ring_start, L_ring) -> np.ndarray:
+    """Sum of ``values`` over positions A..B-1 of each segment (wrapping ones go to the
+    ring's end, then on from its start)."""
+    wrap = B <= A
+    out = np.zeros(A.size)
+    if (~wrap).any():
+        # Segments are disjoint and in position order: one reduceat over (A, B) pairs.
+        bounds = np.column_stack([A[~wrap], B[~wrap]]).ravel()
+        out[~wrap] = np.add.reduceat(values, bounds)[::2]
+    for k in np.flatnonzero(wrap):  # at most one per ring
+        out[k] = values[A[k]:ring_start[k] + L_ring[k]].sum() + \
+            values[ring_start[k]:B[k]].sum()
+    return out
+
+
 def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: float = 2.0,
                       theta_deg: float | None = None, label: np.ndarray | None = None,
                       calib=None, gap_factor: float = 1.5, suppress_echoes: bool = True,
@@ -633,8 +709,8 @@ def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: floa
         plane = ground_plane(P)
     on_road = road_flags if road_flags is not None else road_mask(
         P, rs, road, max_span_deg, label=label, calib=calib, plane=plane)
-    z = np.asarray(P[rs.index, 2], dtype=np.float64)
-    use = on_road[rs.index] & (z < 0) & (rs.range <= max_range)
+    use = (on_road & (P[:, 2] < 0)).take(rs.index)
+    use &= rs.range <= max_range
     if max_height is not None and plane is not None:
         P3 = np.asarray(P[rs.index, :3], dtype=np.float64)
         use &= (P3 @ plane[:3] + plane[3]) <= max_height
@@ -649,11 +725,8 @@ def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: floa
     count = np.mod(B - A, np.maximum(L_ring, 1)) if A.size else A
     ring_start = rs.start[np.searchsorted(rs.ring_ids, rs.ring[A])] if A.size else A
     last_pos = np.where(B == ring_start, B + L_ring - 1, B - 1) if A.size else A
-    csum = np.concatenate([[0.0], np.cumsum(rs.range)])
-    total = np.where(B > A, csum[B] - csum[A],
-                     (csum[ring_start + L_ring] - csum[A]) + (csum[B] - csum[ring_start])
-                     ) if A.size else np.zeros(0)
-    mean_range = total / np.maximum(count, 1) if A.size else np.zeros(0)
+    mean_range = _segment_sums(rs.range, A, B, ring_start, L_ring) / np.maximum(count, 1) \
+        if A.size else np.zeros(0)
     return Segments(ring=rs.ring[A], first=rs.index[A], last=rs.index[last_pos],
                     span_deg=np.degrees(spread), mean_range=mean_range,
                     n_points=count.astype(np.int64), mask=mask, G=G, road=on_road)
