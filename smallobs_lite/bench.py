@@ -62,6 +62,7 @@ def full_scan(seed: int = 0) -> np.ndarray:
 
 def bench_lidar(repeats: int = 30) -> dict[str, float]:
     """Breakpoints + segments (vectorised vs the plain loop), RANSAC and confidence maps."""
+    from . import ring_kernel
     from .breakpoints import breakpoints_loop, detect_breakpoints, obstacle_segments
     from .confidence import confidence_map
     from .datasets import sample_sequence
@@ -71,14 +72,20 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
     full = full_scan()
     seq = sample_sequence("test", 0)
     sample = seq.read_points(seq.indices[5])
+    engines = ("numba", "numpy") if ring_kernel.available() else ("numpy",)
     for name, pts in (("full", full), ("sample", sample)):
-        G = detect_breakpoints(pts)
-        if not np.array_equal(G, breakpoints_loop(pts)):
-            raise AssertionError(f"vectorised and loop breakpoints differ on the {name} scan")
+        G = breakpoints_loop(pts)
+        for eng in engines:
+            if not np.array_equal(detect_breakpoints(pts, engine=eng), G):
+                raise AssertionError(f"{eng} and loop breakpoints differ on the {name} scan")
         out[f"{name}_points"] = float(len(pts))
-        out[f"{name}_breakpoints"] = median_time(lambda p=pts: detect_breakpoints(p), repeats)
-        out[f"{name}_bp_segments"] = median_time(
-            lambda p=pts: obstacle_segments(p, road="none", max_height=None), repeats)
+        for eng in engines:
+            sfx = "" if eng == engines[0] else f"_{eng}"
+            out[f"{name}_breakpoints{sfx}"] = median_time(
+                lambda p=pts, e=eng: detect_breakpoints(p, engine=e), repeats)
+            out[f"{name}_bp_segments{sfx}"] = median_time(
+                lambda p=pts, e=eng: obstacle_segments(p, road="none", max_height=None,
+                                                       engine=e), repeats)
         out[f"{name}_loop"] = median_time(lambda p=pts: breakpoints_loop(p), 5, 1)
         out[f"{name}_ransac"] = median_time(lambda p=pts: ransac_obstacles(p, road="none"),
                                             max(3, repeats // 5), 1)
@@ -210,12 +217,19 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         return 0
     if what == "lidar":
         r = bench_lidar(repeats=max(10, repeats * 10))
-        print(f"LiDAR stage, {cores} cores, medians (vectorised and loop flags checked equal):")
+        from . import ring_kernel
+
+        eng = "numba" if ring_kernel.available() else "numpy"
+        print(f"LiDAR stage, {cores} cores, medians (engine {eng}; the numpy engine, numba "
+              "and the loop give identical flags, checked):")
         for name in ("full", "sample"):
             n = int(r[f"{name}_points"])
             print(f"  {name} scan ({n} points):")
             print(f"    breakpoints            {r[f'{name}_breakpoints'] * 1e3:8.2f} ms")
             print(f"    breakpoints + segments {r[f'{name}_bp_segments'] * 1e3:8.2f} ms")
+            if f"{name}_breakpoints_numpy" in r:
+                print(f"    numpy engine           {r[f'{name}_breakpoints_numpy'] * 1e3:8.2f} ms"
+                      f"  (+ segments {r[f'{name}_bp_segments_numpy'] * 1e3:.2f} ms)")
             print(f"    plain Python loop      {r[f'{name}_loop'] * 1e3:8.2f} ms  "
                   f"({r[f'{name}_loop'] / r[f'{name}_breakpoints']:.0f}x slower)")
             print(f"    Open3D RANSAC plane    {r[f'{name}_ransac'] * 1e3:8.2f} ms")

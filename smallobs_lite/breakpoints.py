@@ -142,8 +142,12 @@ def _shifted(a: np.ndarray, start: np.ndarray, last: np.ndarray) -> np.ndarray:
     return out
 
 
+ENGINES = ("auto", "numpy", "numba")
+
+
 def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
-              gap_factor: float = 1.5, suppress_echoes: bool = True) -> RingScan:
+              gap_factor: float = 1.5, suppress_echoes: bool = True,
+              engine: str = "auto") -> RingScan:
     """Order a scan ring by ring and flag its breakpoints (vectorised, no per-point loop).
 
     Parameters
@@ -166,6 +170,9 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
         With it, a breakpoint whose previous return is a breakpoint of opposite sign and
         lies on the same surface (range within ``d_th``) is cleared. The paper does not say
         how it handled this; chapter 02 shows both.
+    engine : ``"numpy"`` — the vectorised code below, the one to read; ``"numba"`` — the
+        same rule compiled (:mod:`smallobs_lite.ring_kernel`), identical flags, ~4x
+        faster; ``"auto"`` (default) — numba when it imports.
 
     Notes
     -----
@@ -182,6 +189,8 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
         raise ValueError(f"d_th: must be a positive distance [m], got {d_th}")
     if theta_deg is not None and not 0 < theta_deg < 10:
         raise ValueError(f"theta_deg: expected an azimuth step in (0, 10) deg, got {theta_deg}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine: expected one of {ENGINES}, got {engine!r}")
     n = P.shape[0]
     # float32 geometry: ranges to 100 m keep ~10 um resolution, and the trigonometry and
     # sorting run on half the memory. The prediction itself is computed in float64.
@@ -197,6 +206,19 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
         idx = np.flatnonzero(ok)
         ring = ring_all[idx].astype(np.int64)
         az32 = np.arctan2(y[idx], x[idx])
+    if engine != "numpy":
+        from . import ring_kernel
+
+        if engine == "numba" and not ring_kernel.available():
+            raise ImportError("engine='numba': numba is not installed (pip install numba)")
+        if ring_kernel.available():
+            out = ring_kernel.scan_kernel(ring, az32, idx, rng_all, d_th, theta_deg,
+                                          gap_factor, suppress_echoes)
+            if out is not None:
+                idx, ring, az, d, G, G_raw, evaluated, start, end, theta = out
+                return RingScan(index=idx, ring=ring, azimuth=az, range=d, G=G, G_raw=G_raw,
+                                evaluated=evaluated, ring_ids=ring[start], start=start,
+                                end=end, theta=theta, n_points=n)
     # Sort by (ring, azimuth): a stable radix sort of the (small) ring ids, then a stable
     # run-aware sort of ring * 8 + azimuth + pi (the azimuth term is < 8), which is linear
     # time for scans in the sensor's firing order and ~15x faster than lexsort. Ring ids
@@ -276,11 +298,12 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
 
 
 def detect_breakpoints(points, d_th: float = 0.4, theta_deg: float | None = None,
-                       gap_factor: float = 1.5, suppress_echoes: bool = True) -> np.ndarray:
+                       gap_factor: float = 1.5, suppress_echoes: bool = True,
+                       engine: str = "auto") -> np.ndarray:
     """Gradient sign G in {-1, 0, +1} of every point (0: not a breakpoint).
 
-    See :func:`ring_scan` for the parameters and the handling of gaps, duplicates, the
-    wrap and echoes.
+    See :func:`ring_scan` for the parameters (``engine`` included) and the handling of
+    gaps, duplicates, the wrap and echoes.
 
     Returns
     -------
@@ -288,7 +311,7 @@ def detect_breakpoints(points, d_th: float = 0.4, theta_deg: float | None = None
 
     Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
     """
-    rs = ring_scan(points, d_th, theta_deg, gap_factor, suppress_echoes)
+    rs = ring_scan(points, d_th, theta_deg, gap_factor, suppress_echoes, engine)
     out = np.zeros(rs.n_points, dtype=np.int8)
     out[rs.index] = rs.G
     return out
@@ -669,7 +692,7 @@ def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: floa
                       calib=None, gap_factor: float = 1.5, suppress_echoes: bool = True,
                       max_range: float = 60.0, max_height: float | None = 0.6,
                       rs: RingScan | None = None, road_flags: np.ndarray | None = None,
-                      plane: np.ndarray | None = None) -> Segments:
+                      plane: np.ndarray | None = None, engine: str = "auto") -> Segments:
     """Small-obstacle segments: G(A) < 0 then G(B) > 0 on the road, spread < max_span_deg.
 
     Parameters
@@ -677,7 +700,7 @@ def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: floa
     points : (N, 5) array_like.
     road : see :func:`road_mask` (default ``"auto"``; ``"labels"`` is an oracle).
     d_th : breakpoint threshold [m]; max_span_deg : the paper's 2 deg rule.
-    theta_deg, gap_factor, suppress_echoes : see :func:`ring_scan`.
+    theta_deg, gap_factor, suppress_echoes, engine : see :func:`ring_scan`.
     label, calib : only for ``road="labels"``.
     max_range : segments farther than this [m] are dropped (the course evaluates obstacles
         up to 60 m; beyond, the near-horizontal rings graze distant walls and poles).
@@ -700,7 +723,7 @@ def obstacle_segments(points, road="auto", d_th: float = 0.4, max_span_deg: floa
         raise ValueError(f"max_span_deg: must be positive, got {max_span_deg}")
     P = np.asarray(points)
     if rs is None:
-        rs = ring_scan(P, d_th, theta_deg, gap_factor, suppress_echoes)
+        rs = ring_scan(P, d_th, theta_deg, gap_factor, suppress_echoes, engine)
     # The ground plane serves the height gate and the label-free road estimates; fit it
     # once here so that road_mask reuses it.
     road_needs_plane = road_flags is None and isinstance(road, str) and road in (

@@ -31,6 +31,7 @@ REQUIRED = {
     "ipywidgets": "8.1",
     "plotly": "5.18",
     "tqdm": "4.66",
+    "numba": "0.60",
 }
 _IMPORT_NAME = {"opencv-python-headless": "cv2"}
 _DIST_ALTERNATIVES = {"open3d": ("open3d-cpu", "open3d"), "opencv-python-headless": (

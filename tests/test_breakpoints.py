@@ -220,3 +220,74 @@ def test_geometric_detector_on_sample_test_split():
     })
     assert res["geometric"]["precision"] > 0.5 and res["geometric"]["tp"] > 10
     assert res["oracle"]["precision"] >= res["geometric"]["precision"] - 1e-9
+
+
+RS_FIELDS = ("index", "ring", "azimuth", "range", "G", "G_raw", "evaluated", "start", "end",
+             "ring_ids")
+
+
+def _same_scan(a, b):
+    for f in RS_FIELDS:
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.dtype == y.dtype and np.array_equal(x, y), f
+    assert a.theta == b.theta and a.n_points == b.n_points
+
+
+def _layouts():
+    """Scans in the layouts a reader may deliver: the sensor's firing order starting at
+    various azimuths, counter-clockwise, shuffled, with invalid rows and duplicates."""
+    from smallobs_lite.bench import full_scan
+
+    full = full_scan(2)
+    out = {"firing order": full}
+    # Start the sweep at azimuth 37 deg instead of 180: one wrap inside every ring.
+    out["rotated start"] = np.roll(full, -16 * 787, axis=0)
+    out["counter-clockwise"] = full[::-1].copy()
+    out["shuffled"] = full[np.random.default_rng(0).permutation(len(full))]
+    holes = full.copy()
+    holes[::97, 0] = np.nan
+    holes[5::113, :3] = 0.0
+    out["invalid rows"] = holes
+    out["exact duplicates"] = np.vstack([full, full[1000:1200], full[5000:5003]])
+    out["float64"] = full.astype(np.float64)
+    small = ground_ring(ring=4, box=(6.0, 0.2, 0.3), noise=0.01)
+    out["one ring with a box"] = small
+    out["one ring, descending"] = small[::-1].copy()
+    out["tiny rings"] = np.vstack([small, small[:2] * [1, 1, 1, 1, 0] + [0, 0, 0, 0, 7]])
+    out["empty"] = np.zeros((0, 5), np.float32)
+    return out
+
+
+@pytest.mark.parametrize("kw", [{}, {"suppress_echoes": False}, {"theta_deg": 0.25},
+                                {"d_th": 0.2, "gap_factor": 3.0}])
+def test_the_compiled_engine_is_identical_to_numpy_and_the_loop(kw):
+    from smallobs_lite import ring_kernel
+
+    assert ring_kernel.available()  # numba is a declared dependency
+    for name, pts in _layouts().items():
+        a = ring_scan(pts, engine="numba", **kw)
+        b = ring_scan(pts, engine="numpy", **kw)
+        try:
+            _same_scan(a, b)
+        except AssertionError as e:
+            raise AssertionError(f"{name}: {e}") from None
+        G = detect_breakpoints(pts, engine="numba", **kw)
+        assert np.array_equal(G, breakpoints_loop(pts, **kw)), name
+        if name in ("firing order", "rotated start", "counter-clockwise"):
+            assert np.count_nonzero(G) >= 10, name  # boxes were seen
+
+
+def test_engine_argument_and_fallbacks(monkeypatch):
+    pts = ground_ring(ring=2, box=(8.0, 0.12, 0.2))
+    with pytest.raises(ValueError, match="engine"):
+        ring_scan(pts, engine="cuda")
+    # Ring ids the counting sort cannot take go to the numpy engine, with the same result.
+    odd = pts.copy()
+    odd[:, 4] = 40000
+    _same_scan(ring_scan(odd, engine="numba"), ring_scan(odd, engine="numpy"))
+    from smallobs_lite import ring_kernel
+
+    monkeypatch.setattr(ring_kernel, "available", lambda: False)
+    with pytest.raises(ImportError, match="numba"):
+        ring_scan(pts, engine="numba")
+    _same_scan(ring_scan(pts), ring_scan(pts, engine="numpy"))  # auto falls back
