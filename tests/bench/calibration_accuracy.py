@@ -7,7 +7,8 @@ true ones (up to 2 deg and 10 cm), refine on its first F frames, and report
 * the same per axis of the camera frame (pitch, yaw, roll; x, y, z), because the axes are
   not equally observable from obstacles on the road (``calibration.observability``),
 * the reprojection error [px] of the *other* frames' obstacle points (median over points,
-  then median over runs): what a confidence map built with the refined T suffers,
+  then median over runs; "nan" when a sequence has no other frames): what a confidence
+  map built with the refined T suffers,
 * the refinement time.
 
 Points come from the breakpoint detector (the paper's selection) and, as an upper bound,
@@ -39,6 +40,11 @@ from smallobs_lite.datasets import samples_root
 from smallobs_lite.geometry import project
 
 
+def _nanmedian(values) -> float:
+    v = np.asarray(values, np.float64)
+    return float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", default=None, help="dataset root (default: data_samples)")
@@ -61,9 +67,9 @@ def main() -> int:
         seq = load_sequence(path)
         c = seq.calibration
         frames = seq.indices[: args.frames]
-        held = seq.indices[args.frames:] or seq.indices
+        held = seq.indices[args.frames:]  # empty when the sequence is that short
         held_pts = [s.points for s in make_samples(seq, frames=held, select="truth",
-                                                   T_init=c.T_cam_lidar)]
+                                                   T_init=c.T_cam_lidar)] if held else []
         HP = np.vstack(held_pts) if held_pts else np.zeros((0, 3))
         uv_true = project(HP, c).uv
         ob = observability(make_samples(seq, frames=frames, select="truth",
@@ -110,7 +116,7 @@ def main() -> int:
             e = np.array(r[when])
             ax = np.median(np.array(r["ax_" + key]), axis=0)
             vals = [np.median(e[:, 0]), np.percentile(e[:, 0], 90), np.median(e[:, 1]),
-                    np.percentile(e[:, 1], 90), *ax, np.nanmedian(r["rep_" + key])]
+                    np.percentile(e[:, 1], 90), *ax, _nanmedian(r["rep_" + key])]
             print(f"{sel:<10}{when:>7}" + "".join(f"{v:>10.3f}" for v in vals))
         print(f"{'':<10}{'time':>7} median {np.median(r['seconds']):.2f} s per refinement "
               f"({len(r['seconds'])} runs)")

@@ -5,7 +5,10 @@ Each test sequence is refined on the first half of its frames (detector points n
 annotated obstacles, as the paper) and scored on the second half, so the frames that
 calibrate are never the frames that are scored.
 
-    python tests/bench/table6_coverage.py [--select detector|truth]
+    python tests/bench/table6_coverage.py [--select detector|truth] [--root DATA]
+
+Default data: the committed samples; ``--root`` a generated course set (longer sequences,
+more instances).
 """
 
 from __future__ import annotations
@@ -23,9 +26,10 @@ from smallobs_lite.datasets import samples_root
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--select", default="detector", choices=["detector", "truth"])
+    ap.add_argument("--root", default=None, help="dataset root (default: data_samples)")
     args = ap.parse_args()
     halves, refined = [], {}
-    for path in load_split(samples_root(), "test"):
+    for path in load_split(args.root or samples_root(), "test"):
         seq = load_sequence(path)
         c = seq.calibration
         half = len(seq) // 2
