@@ -563,7 +563,9 @@ def observability(samples, K, T, width: int, height: int, tol_deg: float = 0.1,
     J = J.numpy()
     directions = np.zeros((6, len(coords)))
     if J.size:
-        _, _, Vt = np.linalg.svd(J, full_matrices=False)
+        # Full V: with fewer than three points the Jacobian has fewer rows than columns,
+        # and the missing directions are exactly the unobservable ones (shift 0).
+        _, _, Vt = np.linalg.svd(J, full_matrices=True)
         V = Vt.T
     else:
         V = np.eye(len(coords))

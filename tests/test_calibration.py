@@ -190,6 +190,19 @@ def test_freezing_keeps_an_unobservable_roll_where_it_started():
     assert any("unobservable (left free)" in f for f in free.flags)
 
 
+def test_a_single_point_leaves_four_directions_unobservable():
+    s = box_scene(T_TRUE, seed=2)[0]
+    one = CalibSample(points=s.points[:1], mask=s.mask, dt=s.dt, rings=s.rings[:1])
+    ob = observability([one], K, T_TRUE, W, H)
+    assert ob.directions.shape == (6, 6) and len(ob.unobservable) >= 4
+    assert np.allclose(ob.shifts[2:], 0.0, atol=1e-9)
+    for freeze in (False, True):
+        res = refine_extrinsics([one], K, perturb(T_TRUE, np.random.default_rng(0)), W, H,
+                                max_iters=40, freeze_unobservable=freeze)
+        assert np.isfinite(res.T).all() and res.final_loss <= res.initial_loss
+        assert sum("unobservable" in f for f in res.flags) >= 4
+
+
 def test_segment_centres_are_zero_at_the_true_extrinsics():
     """On the synthetic world, a scan line's two end points straddle its obstacle's row:
     the centre offset is ~0 px at the true T and follows a yaw error (0.3 deg = 3.7 px)."""
