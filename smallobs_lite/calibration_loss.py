@@ -31,7 +31,9 @@ Why the two extra terms: the Hausdorff term is zero as soon as every point is in
 mask, so every T in that region is a minimum and the optimiser stops wherever it first
 enters it. ``centre`` pins the horizontal directions to a point, and maximising the smallest
 ``slack`` (a soft minimum over all points) puts the vertical directions in the middle of the
-region instead of at its edge.
+region instead of at its edge. Measured on the course data they did not lower the error
+that remains (roll about the optical axis, which obstacles ahead barely observe), so
+:func:`smallobs_lite.calibration.refine_extrinsics` leaves them off by default.
 
 Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
 """
