@@ -171,7 +171,7 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
         lies on the same surface (range within ``d_th``) is cleared. The paper does not say
         how it handled this; chapter 02 shows both.
     engine : ``"numpy"`` — the vectorised code below, the one to read; ``"numba"`` — the
-        same rule compiled (:mod:`smallobs_lite.ring_kernel`), identical flags, ~4x
+        same rule compiled (:mod:`smallobs_lite.ring_kernel`), identical flags, ~2x
         faster; ``"auto"`` (default) — numba when it imports.
 
     Notes
@@ -209,8 +209,6 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
     if engine != "numpy":
         from . import ring_kernel
 
-        if engine == "numba" and not ring_kernel.available():
-            raise ImportError("engine='numba': numba is not installed (pip install numba)")
         if ring_kernel.available():
             out = ring_kernel.scan_kernel(ring, az32, idx, rng_all, d_th, theta_deg,
                                           gap_factor, suppress_echoes)
@@ -219,6 +217,8 @@ def ring_scan(points, d_th: float = 0.4, theta_deg: float | None = None,
                 return RingScan(index=idx, ring=ring, azimuth=az, range=d, G=G, G_raw=G_raw,
                                 evaluated=evaluated, ring_ids=ring[start], start=start,
                                 end=end, theta=theta, n_points=n)
+        elif engine == "numba":
+            raise ImportError("engine='numba': numba is not installed (pip install numba)")
     # Sort by (ring, azimuth): a stable radix sort of the (small) ring ids, then a stable
     # run-aware sort of ring * 8 + azimuth + pi (the azimuth term is < 8), which is linear
     # time for scans in the sensor's firing order and ~15x faster than lexsort. Ring ids

@@ -271,7 +271,7 @@ def hausdorff_loss(samples, K, T, width: int, height: int, kind: str = "hard",
         PackedSamples(samples, width, height)
     Tt, as_float = _as_T(T)
     Kt = _torch().as_tensor(np.asarray(K, dtype=np.float64))
-    loss = packed.reduce(packed.terms(Kt, Tt).hausdorff, kind, beta)
+    loss = packed.reduce(packed.terms(Kt, Tt, extras=False).hausdorff, kind, beta)
     return float(loss) if as_float else loss
 
 
@@ -293,11 +293,10 @@ class Objective:
     huber: float = 2.0
     slack_beta: float = 1.0
 
-    def __call__(self, packed: PackedSamples, K, T, weights=None, parts: bool = False):
+    def __call__(self, packed: PackedSamples, K, T, weights=None):
         torch = _torch()
-        t = packed.terms(K, T)
+        t = packed.terms(K, T, extras=bool(self.centre or self.slack))
         total = packed.reduce(t.hausdorff, self.kind, self.beta, weights)
-        out = {"hausdorff": total}
         if self.centre and t.centre.numel():
             c = torch.nn.functional.huber_loss(t.centre, torch.zeros_like(t.centre),
                                                reduction="none", delta=self.huber)
@@ -306,7 +305,6 @@ class Objective:
                 c_mean = (c * w).sum() / w.sum().clamp(min=1e-12)
             else:
                 c_mean = c.mean()
-            out["centre"] = c_mean
             total = total + self.centre * c_mean
         if self.slack and t.slack.numel():
             s = -self.slack_beta * t.slack
@@ -314,9 +312,8 @@ class Objective:
                 keep = weights[packed.sid] > 0
                 s = s[keep]
             sm = (torch.logsumexp(s, 0) - np.log(s.numel())) / self.slack_beta
-            out["slack"] = sm
             total = total + self.slack * sm
-        return (total, out) if parts else total
+        return total
 
 
 def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "smooth",
@@ -398,15 +395,15 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     packed = PackedSamples(good, width, height)
-    proj_rot = proj_all = None
     ob = observability(packed, K, T0, width, height, min_shift_px=min_shift_px)
     how = "kept at T_init" if freeze_unobservable else "left free"
     flags += [f"unobservable ({how}): {d}" for d in ob.unobservable]
-    if freeze_unobservable:
+    if freeze_unobservable:  # projectors onto the observable directions, scaled units
         ob_rot = observability(packed, K, T0, width, height, min_shift_px=min_shift_px,
                                coords=range(3, 6))
-        proj_all = (ob.scale, torch.as_tensor(ob.basis @ ob.basis.T))
-        proj_rot = (ob.scale, torch.as_tensor(ob_rot.basis @ ob_rot.basis.T))
+        scale = torch.as_tensor(ob.scale)
+        P_all = torch.as_tensor(ob.basis @ ob.basis.T)
+        P_rot = torch.as_tensor(ob_rot.basis @ ob_rot.basis.T)
     Kt = torch.as_tensor(K)
     T0t = torch.as_tensor(T0)
     nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -448,10 +445,9 @@ def refine_extrinsics(samples, K, T_init, width: int, height: int, loss: str = "
             break
         opt.step()
         with torch.no_grad():  # project back into the trust region
-            if proj_all is not None:  # and onto the observable directions
-                sc, Pm = proj_rot if it <= switch else proj_all
-                sct = torch.as_tensor(sc)
-                xi = Pm @ (torch.cat([nu, omega]) / sct) * sct
+            if freeze_unobservable:  # and onto the observable directions
+                Pm = P_rot if it <= switch else P_all
+                xi = Pm @ (torch.cat([nu, omega]) / scale) * scale
                 nu.copy_(xi[:3])
                 omega.copy_(xi[3:])
             n_w, n_t = float(omega.norm()), float(nu.norm())

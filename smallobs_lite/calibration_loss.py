@@ -152,8 +152,12 @@ class PackedSamples:
         zs = torch.where(front, z, torch.ones_like(z))
         return K[0, 0] * Xc[:, 0] / zs + K[0, 2], K[1, 1] * Xc[:, 1] / zs + K[1, 2], z, front
 
-    def terms(self, K, T, z_min: float = 0.5) -> Terms:
-        """The three quantities of the module docstring at ``T`` (torch, differentiable)."""
+    def terms(self, K, T, z_min: float = 0.5, extras: bool = True) -> Terms:
+        """The three quantities of the module docstring at ``T`` (torch, differentiable).
+
+        ``extras=False`` computes the Hausdorff term only (``centre`` and ``slack`` are
+        None): the paper's loss, the refinement's default, needs nothing else.
+        """
         import torch
 
         g = self._g
@@ -172,6 +176,8 @@ class PackedSamples:
         out = torch.sqrt((lx - cx) ** 2 + (ly - cy) ** 2 + 1e-12) - 1e-6
         diag = float(np.hypot(self.width, self.height))
         hd = torch.where(front, bil + out, diag + (z_min - z) * K[0, 0])
+        if not extras:
+            return Terms(hd, None, None)
 
         # Column extent at the projected column, row extent at the segment's mean row.
         top = _interp(self.cols[:, 0], g["c"], cx, wm1)
