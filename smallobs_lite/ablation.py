@@ -100,11 +100,19 @@ class AblationSettings:
     calib_frames: int = 8
     configs: tuple = tuple(CONFIGS)
     max_frames: int | None = None  # per sequence, for the reduced CI run
-    train: TrainParams = field(default_factory=TrainParams)
+    #: Each seed's RGB network, trained once from scratch (``TrainParams``' recipe); every
+    #: row then fine-tunes it with ``train`` (4-channel rows widened with zero weights on
+    #: the map), as the paper adapted its pretrained RGB networks. None: every row trains
+    #: from scratch with ``train``.
+    base: TrainParams | None = field(default_factory=TrainParams)
+    train: TrainParams = field(default_factory=lambda: TrainParams(iters=300, lr=1e-3))
     method: MethodParams = field(default_factory=MethodParams)
     refine: RefineParams = field(default_factory=RefineParams)
     conv1d_epochs: int = 15
     conv1d_sequences: int = 6
+    #: Configurations whose seed-0 network is saved as a reference checkpoint (with its
+    #: validation curve) under ``<out>/checkpoints/`` (chapters 07 and 08 load them).
+    checkpoints: tuple = ("rgb", "rgb+cm", "rgb+cm+tp")
 
     def to_dict(self) -> dict:
         out = {}
@@ -256,6 +264,41 @@ def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache:
                      factor=settings.train.factor, extrinsics=ext, detector=det, **kw)
 
 
+def _save_reference(out: Path, name: str, model, train, hist: dict,
+                    settings: AblationSettings, refined: dict) -> None:
+    """The reference checkpoint of configuration ``name`` and its training curve."""
+    from .files import atomic_write_bytes
+    from .segmenter.model import save_checkpoint
+    from .segmenter.runs import run_config
+
+    cfg = CONFIGS[name]
+    ext = cfg.get("extrinsics", "calib")
+    config = run_config(train, settings.train, hist, extrinsics=ext,
+                        temporal=cfg.get("temporal", "aggregation"),
+                        refined={k: v["T"] for k, v in refined.items()}
+                        if ext == "refined" else None,
+                        seed=0, ablation_config=name)
+
+    def curve_of(h: dict) -> dict:
+        return {"loss": [round(float(v), 5) for v in h["loss"]],
+                "val": [[i, {k: r[k] for k in ("idr", "ifdr", "pdr", "miou")} | {
+                    "iou_obstacle": (r.get("iou") or {}).get("obstacle")}]
+                        for i, r in h["val"]],
+                "best_iteration": h["best_iteration"], "seconds": h["seconds"],
+                "params": h["params"]}
+
+    curve = {"config": name, **curve_of(hist)}
+    if "base" in hist:  # the RGB network it was fine-tuned from
+        curve["base"] = curve_of(hist["base"])
+        config["base_train"] = hist["base"]["params"]
+        config["base_best_iteration"] = hist["base"]["best_iteration"]
+    folder = out / "checkpoints"
+    folder.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(folder / f"{name}.pt", model, config)
+    atomic_write_bytes(folder / f"{name}.curves.json",
+                       (json.dumps(curve, indent=1) + "\n").encode())
+
+
 def _score(model, data, truth) -> dict:
     from .segmenter.train import predict, score_full_resolution
 
@@ -330,6 +373,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
     """
     from .data import load_sequence, load_split
     from .files import atomic_write_bytes
+    from .segmenter.model import widen_first_conv
     from .segmenter.train import train_segmenter
 
     s = settings or AblationSettings()
@@ -338,6 +382,11 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         raise ValueError(f"configs: unknown {unknown} (choose from {', '.join(CONFIGS)})")
     if int(s.seeds) < 1:
         raise ValueError(f"--seeds: expected at least 1, got {s.seeds}")
+    if s.base is not None and (s.base.factor != s.train.factor
+                               or tuple(s.base.widths) != tuple(s.train.widths)):
+        raise ValueError("base and train: the RGB base network and its fine-tuning need the "
+                         f"same factor and widths, got {s.base.factor}/{s.train.factor} and "
+                         f"{tuple(s.base.widths)}/{tuple(s.train.widths)}")
     root = Path(data_root).expanduser().resolve()
     t_start = time.perf_counter()
     splits = {sp: _limit([load_sequence(p) for p in load_split(root, sp)], s.max_frames)
@@ -371,6 +420,21 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
     cache: dict = {}
     results: dict = {}
     instances: list = []
+    bases: dict = {}
+
+    def base_model(seed: int):
+        """The seed's RGB network (trained once, shared by every row of that seed)."""
+        if seed not in bases:
+            if "rgb-sets" not in cache:
+                cache["rgb-sets"] = {sp: _build(CONFIGS["rgb"], q, s, refined, cache)
+                                     for sp, q in splits.items() if sp != "test"}
+            rgb = cache["rgb-sets"]
+            model, hist = train_segmenter(rgb["train"], rgb["val"], s.base, seed=seed,
+                                          progress=progress)
+            bases[seed] = (model, hist)
+            timing[f"base_seed{seed}_s"] = hist["seconds"]
+        return bases[seed]
+
     for name in s.configs:
         t = time.perf_counter()
         sets = {sp: _build(CONFIGS[name], seqs, s, refined, cache)
@@ -378,9 +442,18 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         t_build = time.perf_counter() - t
         runs = []
         for seed in range(int(s.seeds)):
+            init = None
+            if s.base is not None:
+                init = base_model(seed)[0]
+                if sets["train"].x.shape[1] == 4:
+                    init = widen_first_conv(init, "zero")
             model, hist = train_segmenter(sets["train"], sets["val"], s.train, seed=seed,
-                                          progress=progress)
+                                          progress=progress, init_model=init)
+            if s.base is not None:
+                hist["base"] = bases[seed][1]
             r = _score(model, sets["test"], truth)
+            if out is not None and seed == 0 and name in s.checkpoints:
+                _save_reference(Path(out), name, model, sets["train"], hist, s, refined)
             inst = r.pop("instance_records")
             instances = instances or inst  # the same frames and labels for every row
             r.update({"seed": seed, "best_iteration": hist["best_iteration"],
@@ -446,6 +519,10 @@ def _command(s: dict) -> str:
     cmd = f"python -m smallobs_lite ablate --seeds {s['seeds']}"
     d = AblationSettings()
     t = _train_settings(s)
+    if "base" in s and s["base"] is None:
+        cmd += " --from-scratch"
+    elif (s.get("base") or {}).get("iters", d.base.iters) != d.base.iters:
+        cmd += f" --base-iters {s['base']['iters']}"
     for key, flag in (("iters", "--iters"), ("eval_every", "--eval-every")):
         if t.get(key) != getattr(d.train, key):
             cmd += f" {flag} {t[key]}"
@@ -506,6 +583,20 @@ def _interval_tables(record: dict) -> list[str]:
     return lines + [""]
 
 
+def _share(share: float) -> str:
+    return "uniform crops" if not share else f"{share:.0%} of the crops on an obstacle"
+
+
+def _instances_line(record: dict) -> str:
+    inst = record.get("instances") or []
+    keys = {tuple(i["key"]) for i in inst if i.get("key") is not None}
+    if not inst:
+        return ""
+    return (f"The scored frames hold {len(inst)} obstacle instance-frames of "
+            f"{len(keys)} distinct physical obstacles. " if keys else
+            f"The scored frames hold {len(inst)} obstacle instance-frames. ")
+
+
 def format_tables(record: dict) -> str:
     """The markdown tables (mean ± std over seeds, the paper's numbers beside)."""
     s = record["settings"]
@@ -516,8 +607,10 @@ def format_tables(record: dict) -> str:
              f"scored at full resolution (each test sequence's first {s['calib_frames']} "
              "labelled frames calibrate its extrinsics and are never scored). Training: "
              f"{t['iters']} iterations of {t['batch']} crops {tuple(t['crop'] or ())} at 1/"
-             f"{t['factor']} resolution, model selection on the validation split "
-             f"({t['select']}). Paper: DeepLabV3+ on the real dataset.", "",
+             f"{t['factor']} resolution ({_share(t.get('obstacle_share', 0.5))}, class "
+             f"weights {t.get('weighting', 'log')}), model selection on the validation split "
+             f"({t['select']}). {_instances_line(record)}Paper: DeepLabV3+ on the real "
+             "dataset.", "",
              f"Made by `{_command(s)}`" + (f" at commit {record['code']}."
                                              if record.get("code") else "."), ""]
     for title, rows in TABLES.items():

@@ -171,13 +171,16 @@ def bench_widgets(updates: int = 12) -> dict[str, float]:
 
 def bench_segmenter(frames: int = 20, repeats: int = 3) -> dict[str, float]:
     """Inference of the compact segmenter at the training resolution (4 x 180 x 320, batch
-    1 and batch 8), and one training step (batch 8 crops of 96 x 192), on the CPU."""
+    1 and batch 8), and one training step of the recipe (``TrainParams``: its batch of
+    crops, its widths), on the CPU."""
     import torch
 
+    from .params import TrainParams
     from .segmenter.model import CompactSegmenter, class_weights, train_step
 
+    tp = TrainParams()
     torch.manual_seed(0)
-    model = CompactSegmenter(4).eval()
+    model = CompactSegmenter(4, tp.widths).eval()
     x = torch.rand(max(frames, 8), 4, 180, 320)
     out = {"parameters": float(sum(p.numel() for p in model.parameters())),
            "threads": float(torch.get_num_threads())}
@@ -187,10 +190,13 @@ def bench_segmenter(frames: int = 20, repeats: int = 3) -> dict[str, float]:
     out["infer_batch1"] = one
     out["infer_batch8_per_frame"] = eight / 8
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    xb, yb = torch.rand(8, 4, 96, 192), torch.randint(0, 3, (8, 96, 192))
+    ch, cw = tp.crop or (180, 320)
+    xb, yb = torch.rand(tp.batch, 4, ch, cw), torch.randint(0, 3, (tp.batch, ch, cw))
     w = class_weights(np.array([60.0, 40.0, 0.1]))
-    out["train_step_batch8"] = median_time(lambda: train_step(model, opt, xb, yb, w),
-                                           repeats * 3, 2)
+    out["train_step"] = median_time(lambda: train_step(model, opt, xb, yb, w),
+                                    repeats * 3, 2)
+    out["train_batch"], out["crop_h"], out["crop_w"] = float(tp.batch), float(ch), float(cw)
+    out["iters"] = float(tp.iters)
     return out
 
 
@@ -281,6 +287,9 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
               f"{1 / r['infer_batch1']:5.1f} frames/s")
         print(f"  inference 320x180, batch 8   {r['infer_batch8_per_frame'] * 1e3:7.1f} ms per "
               f"frame  ->  {1 / r['infer_batch8_per_frame']:5.1f} frames/s")
-        print(f"  training step, 8 crops 96x192 {r['train_step_batch8'] * 1e3:6.1f} ms")
+        print(f"  training step, {r['train_batch']:.0f} crops {r['crop_h']:.0f}x"
+              f"{r['crop_w']:.0f} {r['train_step'] * 1e3:6.1f} ms  ->  the recipe's "
+              f"{r['iters']:.0f} steps in {r['iters'] * r['train_step'] / 60:.1f} min "
+              "(+ validation)")
         return 0
     raise ValueError(f"unknown benchmark {what!r}")

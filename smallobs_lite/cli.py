@@ -160,9 +160,13 @@ def _method_params(args: argparse.Namespace) -> MethodParams:
     return m
 
 
-def _train_params(args: argparse.Namespace) -> TrainParams:
+def _train_params(args: argparse.Namespace, default: TrainParams | None = None,
+                  section: str = "train") -> TrainParams:
+    """TrainParams from --params (its ``section``; without one, ``default``), then the
+    single-field flags."""
     d = _load_params_file(getattr(args, "params", None))
-    t = TrainParams.from_dict(d.get("train"), "--params train")
+    t = TrainParams.from_dict(d[section], f"--params {section}") if section in d else (
+        default or TrainParams())
     changes = {k: getattr(args, k) for k in ("iters", "batch", "lr", "eval_every", "factor")
                if getattr(args, k, None) is not None}
     if getattr(args, "crop", None) is not None:
@@ -286,9 +290,12 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
     from .ablation import CONFIGS, AblationSettings, run_ablation
 
     configs = tuple(args.configs.split(",")) if args.configs else tuple(CONFIGS)
+    d = AblationSettings()
+    base = None if args.from_scratch else _train_params(
+        argparse.Namespace(params=args.params, iters=args.base_iters), d.base, "base")
     s = AblationSettings(seeds=args.seeds, configs=configs, max_frames=args.max_frames,
-                         calib_frames=args.calib_frames, train=_train_params(args),
-                         method=_method_params(args))
+                         calib_frames=args.calib_frames, base=base,
+                         train=_train_params(args, d.train), method=_method_params(args))
     rec = run_ablation(_data_root(args.data), s, out=args.out)
     from .ablation import format_tables
 
@@ -376,6 +383,19 @@ def _cmd_course_data(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     root = course_data(seed=args.seed, progress=not args.quiet)
     print(f"course data ready in {root} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def _cmd_world_stats(args: argparse.Namespace) -> int:
+    import json
+
+    from .synth.stats import format_world_statistics, world_statistics
+
+    stats = world_statistics(_data_root(args.data))
+    if not stats:
+        raise ValueError(f"--data {args.data}: no synthetic sequence (with ground_truth/) "
+                         "under train/, val/ or test/")
+    print(json.dumps(stats, indent=1) if args.json else format_world_statistics(stats))
     return 0
 
 
@@ -471,8 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--d-th", type=float, default=None, help="breakpoint threshold [m] "
                         f"(default {MethodParams().lidar.d_th:g})")
 
-    def train_flags(sp) -> None:
-        sp.add_argument("--iters", type=int, default=None, help=f"default {tp.iters}")
+    def train_flags(sp, iters: int = tp.iters) -> None:
+        sp.add_argument("--iters", type=int, default=None, help=f"default {iters}")
         sp.add_argument("--eval-every", type=int, default=None,
                         help=f"validation interval (default {tp.eval_every})")
 
@@ -481,6 +501,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_course_data)
+
+    sp = sub.add_parser("world-stats", help="what a synthetic data set holds: obstacles per "
+                        "split, LiDAR hit rate by distance band, obstacle/road contrast")
+    sp.add_argument("--data", default="course", help="dataset root, 'course' or 'samples'")
+    sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.set_defaults(func=_cmd_world_stats)
 
     sp = sub.add_parser("calibrate", help="refine T_cam_lidar by the Hausdorff projection loss")
     sp.add_argument("sequence", help="a labelled sequence folder")
@@ -536,11 +562,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--data", default="course", help="dataset root with train/ val/ test/, "
                     "or 'course' (generated on first use) or 'samples'")
     sp.add_argument("--out", default="results", help="folder for ablation.json and ablation.md")
-    train_flags(sp)
+    train_flags(sp, ab.train.iters)
     sp.add_argument("--configs", default=None, help="comma-separated subset of the "
                     "configurations (default: all)")
     sp.add_argument("--max-frames", type=int, default=None,
                     help="use only the first frames of each sequence (reduced runs)")
+    sp.add_argument("--base-iters", type=int, default=None, help="steps of each seed's RGB "
+                    f"base network (default {ab.base.iters})")
+    sp.add_argument("--from-scratch", action="store_true", help="train every row from "
+                    "scratch with the --iters recipe instead of fine-tuning the seed's RGB "
+                    "network")
     sp.add_argument("--calib-frames", type=int, default=ab.calib_frames,
                     help="labelled frames per sequence that refine its extrinsics (never "
                     "scored in the test split)")

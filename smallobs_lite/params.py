@@ -194,11 +194,13 @@ class LidarParams(Params):
     max_width_m: float | None = _f(None, "m", "also a small obstacle when its width (range "
                                    "x spread) is below this, whatever its spread: near the "
                                    "car a 30 cm obstacle spans more than 2 deg; None: the "
-                                   "paper's rule alone")
-    road_start: str = _f("ahead", "", "ground road estimate per ring: the run walked from "
-                         "straight ahead (ahead) or the widest asphalt run within "
-                         "max_azimuth_deg (widest; finds the road off the forward axis on "
-                         "bends)", choices=("ahead", "widest"))
+                                   "paper's rule alone (0.6 m flagged 0.31 instead of 0.30 "
+                                   "of the hittable 0-10 m obstacles of the course's "
+                                   "training split: no gain, so off)")
+    road_start: str = _f("widest", "", "ground road estimate per ring: the widest asphalt "
+                         "run within max_azimuth_deg (widest; finds the road off the forward "
+                         "axis on bends, where the paper is silent) or the run walked from "
+                         "straight ahead (ahead)", choices=("ahead", "widest"))
     max_azimuth_deg: float = _f(90.0, "deg", "the road ahead lies within this azimuth of "
                                 "straight ahead")
     curb_height: tuple = _f((0.04, 0.30), "m", "a curb breakpoint lies this high above the "
@@ -366,7 +368,7 @@ class TrainParams(Params):
 
     stage: ClassVar[str] = "train"
 
-    iters: int = _f(400, "", "Adam steps")
+    iters: int = _f(1000, "", "Adam steps")
     batch: int = _f(8, "crops", "crops (or frames) per step")
     lr: float = _f(2e-3, "", "learning rate (start of the cosine schedule)")
     schedule: str = _f("cosine", "", "cosine (to 0 at iters) or constant",
@@ -374,14 +376,17 @@ class TrainParams(Params):
     eval_every: int = _f(100, "iterations", "validation interval")
     crop: tuple | None = _f((96, 192), "px", "training crops (h, w) at the training "
                             "resolution; None: whole frames")
-    obstacle_share: float = _f(0.5, "", "share of the crops centred on an obstacle pixel")
+    obstacle_share: float = _f(0.0, "", "share of the crops centred on an obstacle pixel "
+                               "(0: uniform crops; the class weights are the one "
+                               "rebalancing, as in the paper)")
     weighting: str = _f("log", "", "class weights: log (1 / ln(1.02 + p), the authors' "
                         "code) or none", choices=("log", "none"))
     select: str = _f("idr_iou", "", "validation criterion of the kept iterate: idr_iou "
                      "(IDR and obstacle IoU: an all-obstacle or all-road prediction cannot "
                      "win), f1 (IDR and 1 - iFDR: gameable) or idr (gameable)",
                      choices=("idr_iou", "f1", "idr"))
-    widths: tuple = _f((16, 32, 64, 96), "channels", "encoder widths of the network")
+    widths: tuple = _f((16, 32, 48, 64), "channels", "encoder widths of the network "
+                       "(24 frames/s at 320x180 on 2 cores; (16, 32, 64, 96) ran at 19)")
     paired_init: bool = _f(True, "", "a 4-channel network starts as the 3-channel one of the "
                            "same seed with zero weights on the map, so rows of a table are "
                            "paired (they differ only by what the map adds)")

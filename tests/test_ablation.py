@@ -70,18 +70,26 @@ def test_an_all_obstacle_or_all_road_predictor_loses_selection():
     assert selection_score(scores["all obstacle"]) < 0.05
 
 
-def test_crop_sampler_centres_half_the_crops_on_obstacles():
+def test_crop_sampler_centres_the_asked_share_of_crops_on_obstacles():
     y = np.zeros((3, 60, 100), np.int64)
     y[1, 50, 90] = 2
-    s = CropSampler(y, (16, 32), seed=0)
     x = np.arange(3 * 60 * 100, dtype=np.float32).reshape(3, 1, 60, 100)
-    hits = 0
-    for _ in range(200):
-        xb, yb = s.take(x, y, 4)
-        assert tuple(xb.shape) == (4, 1, 16, 32) and tuple(yb.shape) == (4, 16, 32)
-        hits += int((yb == 2).sum())
+
+    def hits(share):
+        s = CropSampler(y, (16, 32), seed=0, **({} if share is None else
+                                               {"obstacle_share": share}))
+        n = 0
+        for _ in range(200):
+            xb, yb = s.take(x, y, 4)
+            assert tuple(xb.shape) == (4, 1, 16, 32) and tuple(yb.shape) == (4, 16, 32)
+            n += int((yb == 2).sum())
+        return n
+
     # 1/3 of the crops come from image 1, half of those are centred on its obstacle.
-    assert 100 < hits < 240
+    assert 100 < hits(0.5) < 240
+    # The default is uniform crops (the class weights are the one rebalancing): a crop
+    # holds the corner pixel with probability about 1/(45 * 69).
+    assert hits(None) < 10
     with pytest.raises(ValueError, match="crop"):
         CropSampler(y, (4, 4))
 
@@ -107,6 +115,7 @@ def test_map_extrinsics_and_detector_options():
 def test_reduced_ablation_end_to_end(tmp_path):
     # Every stage shortened: training, refinement and the Conv-1D baseline.
     s = AblationSettings(seeds=1, calib_frames=2, max_frames=6,
+                         base=TrainParams(iters=4, eval_every=2, batch=2, crop=(48, 64)),
                          train=TrainParams(iters=3, eval_every=3, batch=2, crop=(48, 64)),
                          refine=RefineParams(max_iters=40), conv1d_epochs=1,
                          conv1d_sequences=2)
@@ -147,6 +156,21 @@ def test_reduced_ablation_end_to_end(tmp_path):
         for label, _ in rows:
             assert f"| {label} |" in md
     assert md == format_tables(on_disk)
+    # Reference checkpoints of Table 1's rows: they load and rebuild their own inputs.
+    from smallobs_lite.segmenter.model import load_checkpoint
+    from smallobs_lite.segmenter.runs import inputs_of
+
+    for name, channels in (("rgb", 3), ("rgb+cm", 4), ("rgb+cm+tp", 4)):
+        model, cfg = load_checkpoint(tmp_path / "checkpoints" / f"{name}.pt", channels)
+        curve = json.loads((tmp_path / "checkpoints" / f"{name}.curves.json").read_text())
+        assert len(curve["loss"]) == 3 and curve["val"][-1][0] == 3
+        assert cfg["ablation_config"] == name and cfg["train"]["iters"] == 3
+        assert cfg["base_train"]["iters"] == 4 and len(curve["base"]["loss"]) == 4
+    kw = inputs_of(cfg)
+    assert set(kw["extrinsics"]) == set(ext)  # one refined T per sequence, as refined
+    for seq_name, e in ext.items():
+        np.testing.assert_allclose(kw["extrinsics"][seq_name], e["T"], atol=1e-8)
+    assert not (tmp_path / "checkpoints" / "cm").exists()  # only Table 1's rows
 
 
 def test_ablation_bad_inputs(tmp_path):

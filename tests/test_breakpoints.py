@@ -307,7 +307,7 @@ def test_widest_road_run_finds_the_road_off_the_forward_axis():
     pts = ground_ring(ring=3)
     az = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
     pts[:, 3] = np.where((az > 15) & (az < 40), 5.0, 40.0)  # dark asphalt 15-40 deg left
-    ahead = road_mask(pts, road="ground")
+    ahead = road_mask(pts, road="ground", road_start="ahead")
     widest = road_mask(pts, road="ground", road_start="widest")
     on = (az > 16) & (az < 39)
     assert widest[on].all() and not widest[np.abs(az) < 10].any()

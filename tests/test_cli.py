@@ -126,7 +126,7 @@ def test_params_command_and_a_params_file(tmp_path, capsys):
 
     assert main(["params", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["method"]["confidence"]["sigma"] == 5.0 and d["train"]["iters"] == 400
+    assert d["method"]["confidence"]["sigma"] == 5.0 and d["train"]["iters"] == 1000
     bad = tmp_path / "p.json"
     bad.write_text(json.dumps({"method": {"confidence": {"sigma": -1}}}))
     assert main(["train", "--data", "samples", "--out", str(tmp_path / "r"), "--params",

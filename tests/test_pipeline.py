@@ -125,8 +125,9 @@ def test_pipeline_repeats_exactly():
 
 def test_parameters_reach_every_stage():
     seq = sample_sequence("test", 0)
-    fr = seq.read_frame(seq.indices[8])
-    a = sol.run_frame(fr, seq.calibration)
+    # The first frame with a detection (a change of the sample world moves it).
+    fr, a = next((f, r) for f in map(seq.read_frame, seq.indices)
+                 if (r := sol.run_frame(f, seq.calibration)).obstacle_mask.sum() > 0)
     b = sol.run_frame(fr, seq.calibration, sol.MethodParams(
         confidence=sol.ConfidenceParams(sigma=7.0)))
     assert a.obstacle_mask.sum() > 0

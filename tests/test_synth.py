@@ -229,3 +229,63 @@ def test_rig_geometry_matches_the_ring_distances():
     assert hit_fraction(0.15, (40, 50), *RIGS["roof"]) == 0.0
     assert hit_fraction(0.15, (40, 50), *RIGS["low"]) > 0.1
     assert 0 < hit_fraction(0.15, (0, 10), *RIGS["roof"]) < 1
+
+
+def test_course_rig_is_tilted_and_its_low_ring_reaches_50_m():
+    """The samples use the course rig: 1 deg nose-down, so the -1 deg ring (ring 7) meets
+    the road near 50 m instead of never (chapter 02, section 8)."""
+    from smallobs_lite.data.paths import sample_sequence
+    from smallobs_lite.data.truth import point_labels, truth_path
+
+    seq = sample_sequence("test", 0)
+    scene = json.loads(truth_path(seq, "scene").read_text())
+    assert scene["rig"] == "tilted" and scene["lidar_tilt_deg"] == -1.0
+    assert 1.675 <= scene["lidar_height_m"] <= 1.825
+    d = []
+    for k in seq.indices:
+        pts = seq.read_points(k)
+        road = (point_labels(seq, k)[:, 0] == 1) & (pts[:, 4] == 7)
+        d += np.hypot(pts[road, 0], pts[road, 1]).tolist()
+    assert len(d) > 100
+    assert 38 < np.median(d) < 60, np.median(d)  # level: no return from the road at all
+
+
+def test_label_stride_writes_every_other_label(tmp_path):
+    from smallobs_lite.synth.generate import SequenceSpec, generate_sequence
+
+    spec = SequenceSpec("val", "syn_stride", 5, False, False, label_stride=2)
+    path = generate_sequence(spec, tmp_path / "syn_stride", seed=3, preset="test")
+    seq = load_sequence(path)
+    assert sorted(int(p.stem) for p in (path / "labels").glob("*.png")) == [0, 2, 4]
+    assert len(seq.indices) == 5
+    assert [seq.has_label(i) for i in range(5)] == [True, False, True, False, True]
+    assert json.loads((path / "ground_truth" / "scene.json").read_text())["label_stride"] == 2
+
+
+def test_unknown_rig_is_refused(tmp_path):
+    from smallobs_lite.synth.generate import SequenceSpec, generate_sequence
+
+    with pytest.raises(ValueError, match="unknown rig 'mast'"):
+        generate_sequence(SequenceSpec("val", "x", 2, False, False, rig="mast"),
+                          tmp_path / "x", seed=0, preset="test")
+    assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_camouflaged_obstacles_are_hard_to_see():
+    """About a third of the sample test split's obstacles are camouflaged, and their
+    grey-level contrast to the road is mostly under one road-texture sigma while the
+    other obstacles' is not."""
+    from smallobs_lite.data import load_split
+    from smallobs_lite.data.paths import samples_root
+    from smallobs_lite.data.truth import obstacles
+    from smallobs_lite.synth.stats import obstacle_contrast
+
+    cam, other, kinds = [], [], []
+    for path in load_split(samples_root(), "test"):
+        table = obstacles(path)
+        kinds += [o["camouflaged"] for o in table.values()]
+        for r in obstacle_contrast(path):
+            (cam if table[r["instance"]]["camouflaged"] else other).append(r["contrast"])
+    assert 0.15 < np.mean(kinds) < 0.6
+    assert len(cam) >= 10 and len(other) >= 10
+    assert np.median(cam) < 1.0 < np.median(other)

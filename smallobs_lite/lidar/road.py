@@ -215,12 +215,14 @@ def _ground_mask(points: np.ndarray, rs: RingScan, max_span: float, max_azimuth:
     gives the ground; its returns split by intensity (Otsu's threshold: asphalt reflects
     less than soil, grass or paint-free kerbs). Per ring the road is one run of asphalt,
     allowed to be interrupted by runs shorter than ``max_span`` (obstacles, lane markings,
-    stains): with ``start="ahead"`` (default) the run walked outwards from straight
-    ahead, which loses the road where a ring meets it off the forward axis (a bend 30 m
-    ahead); with ``start="widest"`` the widest such run within ``max_azimuth``. On the
-    course's val + test frames (every third) "widest" raised the hit rate of hittable
-    obstacles at 20-30 m from 0.70 to 0.80 but lowered it at 10-20 m from 0.59 to 0.53:
-    no clear gain, so the default is unchanged. Returns per-position road flags.
+    stains): with ``start="ahead"`` the run walked outwards from straight ahead, which
+    loses the road where a ring meets it off the forward axis (a bend 30 m ahead); with
+    ``start="widest"`` (default) the widest such run within ``max_azimuth``. The paper
+    does not say how it isolates the road. On the course's training split (400 frames,
+    ``python tests/bench/detector_recall.py``) "widest" flags 0.56 / 0.71 / 0.47 / 0.64 /
+    0.45 of the hittable obstacles at 10-20 / 20-30 / 30-40 / 40-50 / 50-60 m against
+    0.52 / 0.52 / 0.33 / 0.34 / 0.25 for "ahead" (the labels as road: 0.59 / 0.73 / 0.47 /
+    0.76 / 0.59), at the same point precision 0.85. Returns per-position road flags.
     """
     xyz = np.asarray(points[rs.index, :3], dtype=np.float64)
     intensity = np.asarray(points[rs.index, 3], dtype=np.float64)

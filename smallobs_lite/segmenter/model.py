@@ -1,7 +1,7 @@
 """The compact 4-channel (RGB + confidence) segmentation network, in plain torch.
 
 A small U-Net-style encoder-decoder: three 2x poolings, skip connections, 3 classes
-(off-road, road, small obstacle), about 0.4 M parameters so that it trains on a laptop CPU
+(off-road, road, small obstacle), about 0.23 M parameters so that it trains on a laptop CPU
 (the paper used DeepLabV3+ and HRNet, ~40-60 M parameters, on GPUs). It accepts 3 input
 channels (RGB) or 4 (RGB + confidence map); :func:`widen_first_conv` turns a trained
 3-channel model into a 4-channel one the way the paper adapted its pretrained networks.
@@ -51,7 +51,7 @@ class CompactSegmenter(nn.Module):
     widths : channels of the four resolution levels.
     """
 
-    def __init__(self, in_channels: int = 4, widths=(16, 32, 64, 96)):
+    def __init__(self, in_channels: int = 4, widths=(16, 32, 48, 64)):
         super().__init__()
         if in_channels not in (3, 4):
             raise ValueError(f"in_channels: expected 3 (RGB) or 4 (RGB + CM), got "

@@ -12,30 +12,42 @@ Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb``.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..params import MethodParams, TrainParams
 from .inputs import SegmentationSet, build_set
 
-__all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs"]
+__all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs", "reference_checkpoint"]
 
-#: Extrinsics choices of a run: each sequence's calib.json ``T_cam_lidar`` or its
-#: ``T_cam_lidar_coarse``.
-EXTRINSICS = {"calib": None, "coarse": "coarse"}
+#: Extrinsics choices of a run: each sequence's calib.json ``T_cam_lidar``, its
+#: ``T_cam_lidar_coarse``, or "refined": one ``T_cam_lidar`` per sequence stored in the
+#: configuration itself (the ablation's per-sequence Hausdorff refinement).
+EXTRINSICS = {"calib": None, "coarse": "coarse", "refined": "refined"}
 
 
 def run_config(train: SegmentationSet, params: TrainParams, history: dict | None = None, *,
-               extrinsics: str = "calib", temporal: str = "aggregation", **extra) -> dict:
+               extrinsics: str = "calib", temporal: str = "aggregation",
+               refined: dict | None = None, **extra) -> dict:
     """The JSON-safe configuration of a run trained on ``train`` with ``params``.
 
     ``extra`` (e.g. ``data``, ``seed``) is stored beside; ``history`` (from
-    :func:`~smallobs_lite.segmenter.train.train_segmenter`) adds the selection result.
+    :func:`~smallobs_lite.segmenter.train.train_segmenter`) adds the selection result;
+    with ``extrinsics="refined"``, ``refined`` maps each sequence name to its (4, 4)
+    ``T_cam_lidar``, stored so that the inputs can be rebuilt without refining again.
     """
     if extrinsics not in EXTRINSICS:
         raise ValueError(f"extrinsics: expected one of {sorted(EXTRINSICS)}, got "
                          f"{extrinsics!r}")
+    if (extrinsics == "refined") != (refined is not None):
+        raise ValueError("run_config: pass refined= (sequence -> T_cam_lidar) exactly when "
+                         "extrinsics='refined'")
     cfg = {"input": train.input, "extrinsics": extrinsics, "temporal": temporal,
            "detector": "geometric",
            "method": None if train.params is None else train.params.to_dict(),
            "train": params.to_dict(), **extra}
+    if refined is not None:
+        cfg["refined_T_cam_lidar"] = {name: np.asarray(T, np.float64).round(9).tolist()
+                                      for name, T in refined.items()}
     if history is not None:
         cfg.update(select=history["select"], best_iteration=history["best_iteration"])
     return cfg
@@ -54,14 +66,54 @@ def inputs_of(cfg: dict, source: str = "checkpoint") -> dict:
     ext = cfg.get("extrinsics", "calib")
     if ext not in EXTRINSICS:
         raise ValueError(f"{source}: extrinsics {ext!r}: expected one of {sorted(EXTRINSICS)}")
+    extrinsics = EXTRINSICS[ext]
+    if ext == "refined":
+        stored = cfg.get("refined_T_cam_lidar")
+        if not isinstance(stored, dict) or not stored:
+            raise ValueError(f"{source}: extrinsics 'refined' but no refined_T_cam_lidar "
+                             "(sequence -> 4x4) in the configuration")
+        extrinsics = {}
+        for name, T in stored.items():
+            T = np.asarray(T, dtype=np.float64)
+            if T.shape != (4, 4) or not np.isfinite(T).all():
+                raise ValueError(f"{source}: refined_T_cam_lidar[{name!r}]: expected a "
+                                 f"finite 4x4 matrix, got shape {T.shape}")
+            extrinsics[name] = T
     return {"input": cfg["input"],
             "params": MethodParams.from_dict(cfg.get("method"), f"{source} method"),
             "factor": TrainParams.from_dict(cfg["train"], f"{source} train").factor,
-            "extrinsics": EXTRINSICS[ext], "temporal": cfg.get("temporal", "aggregation")}
+            "extrinsics": extrinsics, "temporal": cfg.get("temporal", "aggregation")}
 
 
 def rebuild_inputs(sequences, cfg: dict, source: str = "checkpoint",
-                   progress: bool = False) -> SegmentationSet:
-    """The inputs of ``sequences`` built exactly as the run ``cfg`` was trained."""
+                   progress: bool = False, own_calibration: bool = False) -> SegmentationSet:
+    """The inputs of ``sequences`` built exactly as the run ``cfg`` was trained.
+
+    ``own_calibration=True`` builds the maps with each sequence's own ``calib.json``
+    instead of the run's extrinsics choice: for recordings the run never saw (your own
+    data, chapter 08), whose refined extrinsics it cannot hold.
+    """
     kw = inputs_of(cfg, source)
+    if own_calibration:
+        kw["extrinsics"] = None
     return build_set(sequences, kw.pop("input"), kw.pop("params"), progress=progress, **kw)
+
+
+def reference_checkpoint(config: str = "rgb+cm+tp"):
+    """The path of the committed reference checkpoint of a Table-1 configuration
+    (``rgb``, ``rgb+cm`` or ``rgb+cm+tp``), trained with the package's recipe by
+    ``python -m smallobs_lite ablate --seeds 3`` (seed 0), with its validation curve
+    beside it (``<config>.curves.json``).
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    from ..data.paths import REPO_ROOT
+
+    if config not in ("rgb", "rgb+cm", "rgb+cm+tp"):
+        raise ValueError(f"config: expected 'rgb', 'rgb+cm' or 'rgb+cm+tp', got {config!r}")
+    path = REPO_ROOT / "results" / "checkpoints" / f"{config}.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no reference checkpoint (they live in the "
+                                "repository's results/checkpoints/; run `python -m "
+                                "smallobs_lite ablate --seeds 3` to make them)")
+    return path

@@ -41,13 +41,14 @@ from ..data.camera import T_CAM_LIDAR_AXES, Calibration
 from ..data.truth import truth_path
 from ..files import atomic_write_bytes, encode_image, save_npy
 from ..geometry import matrix_to_quat, se3, se3_inverse, so3_exp
+from .rig import COURSE_RIG, RIG_HEIGHT_SPREAD, RIGS
 from .sensors import VLP16, render_camera, simulate_vlp16
 from .world import OBSTACLE_KINDS, build_world
 
 __all__ = ["SequenceSpec", "PRESETS", "generate", "generate_sequence", "write_manifest",
            "verify_manifest", "GENERATOR_VERSION", "lidar_only_scans"]
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 FRAME_DT = 0.1  # [s], one VLP-16 turn at 10 Hz
 
 
@@ -61,16 +62,21 @@ class SequenceSpec:
     curbs: bool
     curvy: bool
     image_ext: str = ".png"
+    rig: str = COURSE_RIG  # a key of smallobs_lite.synth.rig.RIGS
+    label_stride: int = 1  # labels/ holds every label_stride-th frame (from frame 0)
 
 
-def _course(n_train=8, n_val=2, n_test=2, frames=50) -> tuple[SequenceSpec, ...]:
+def _course(n_train=8, n_val=4, n_test=6, frames=50) -> tuple[SequenceSpec, ...]:
+    # Validation and test label every other frame (0.1 s apart, 0.5-1 m of travel):
+    # neighbouring labelled frames would be near-duplicates that add no evidence.
     specs = []
     for split, n in (("train", n_train), ("val", n_val), ("test", n_test)):
         for i in range(n):
             curbs = i % 2 == 0
             specs.append(SequenceSpec(split, f"syn_{split}_{i:02d}_{'curb' if curbs else 'flat'}",
                                       frames if split == "train" else frames - 10, curbs,
-                                      curvy=i % 3 != 1))
+                                      curvy=i % 3 != 1,
+                                      label_stride=1 if split == "train" else 2))
     return tuple(specs)
 
 
@@ -123,6 +129,13 @@ def _camera(rng: np.random.Generator):
     return K, T_true, err @ T_true
 
 
+def _mount(rng: np.random.Generator, rig: str) -> tuple[float, float]:
+    """The sequence's LiDAR height [m] and pitch [rad, positive = nose down] for ``rig``."""
+    height, tilt_deg = RIGS[rig]
+    return (float(rng.uniform(height - RIG_HEIGHT_SPREAD, height + RIG_HEIGHT_SPREAD)),
+            float(-np.radians(tilt_deg)))
+
+
 def _trajectory(rng: np.random.Generator, frames: int, s_start: float):
     """Arc length, lateral offset and speed per frame (5-10 m/s, slowly varying)."""
     v0 = rng.uniform(5.5, 9.5)
@@ -143,13 +156,16 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
     s, lateral, speed = _trajectory(rng, n, s_start)
     world = build_world(rng, length=float(s[-1]) + 75.0, curbs=spec.curbs, curvy=spec.curvy,
                         ego_s_range=(float(s[0]), float(s[-1])), ego_lateral=float(lateral[0]))
+    if spec.rig not in RIGS:
+        raise ValueError(f"{spec.name}: unknown rig {spec.rig!r} (choose from "
+                         f"{', '.join(RIGS)})")
     K, T_cam_lidar, T_coarse = _camera(rng)
     calib = Calibration(K=K, T_cam_lidar=T_cam_lidar, width=1280, height=720,
                         T_cam_lidar_coarse=T_coarse,
                         source=f"smallobs_lite synthetic world (preset {preset}, seed {seed}): "
                                "T_cam_lidar is exact; T_cam_lidar_coarse is perturbed")
     T_lidar_cam = se3_inverse(T_cam_lidar)
-    mount = rng.uniform(1.70, 1.85)
+    mount, tilt = _mount(rng, spec.rig)
     frame_rng = np.random.default_rng([seed, key, 1])
 
     tmp = dest.parent / f".tmp-{dest.name}-{os.getpid()}"
@@ -167,7 +183,7 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
             (xy,), (heading,) = world.route.at([s[k]], lateral[k])
             pitch = np.radians(0.3) * np.sin(k * 0.9) + frame_rng.normal(0, np.radians(0.05))
             roll = np.radians(0.2) * np.sin(k * 0.7) + frame_rng.normal(0, np.radians(0.05))
-            T_true = se3(_rot_zyx(heading, pitch, roll), [xy[0], xy[1], mount])
+            T_true = se3(_rot_zyx(heading, pitch + tilt, roll), [xy[0], xy[1], mount])
             if prev_true is not None:  # LOAM-like odometry: scaled, noisy, drifting yaw
                 d = se3_inverse(prev_true) @ T_true
                 dn = se3(so3_exp([frame_rng.normal(0, np.radians(0.02)),
@@ -182,7 +198,8 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
             t_lidar = time.perf_counter() - t_ray
             cam = render_camera(world, T_true @ T_lidar_cam, K, 1280, 720, timings=tim)
             _write_frame(tmp, k, spec.image_ext, cam, scan, _odometry_vector(odo),
-                         _odometry_vector(T_true), timing)
+                         _odometry_vector(T_true), timing,
+                         labelled=k % max(1, spec.label_stride) == 0)
             if timing is not None:
                 timing.raycast.append(tim["raycast"] + t_lidar)
                 timing.shading.append(tim["shading"])
@@ -197,7 +214,11 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
             "sequence": spec.name, "split": spec.split, "frames": n, "frame_dt_s": FRAME_DT,
             "curbs": spec.curbs, "curb_height_m": round(world.curb_height, 4),
             "curvy": spec.curvy, "road_width_m": round(world.route.width, 4),
-            "lidar_height_m": round(float(mount), 4),
+            "rig": spec.rig, "lidar_height_m": round(float(mount), 4),
+            "lidar_tilt_deg": round(float(-np.degrees(tilt)), 4),
+            "label_stride": spec.label_stride,
+            "lighting": {"ambient": round(world.ambient, 4), "direct": round(world.direct, 4),
+                         "exposure": round(world.exposure, 4)},
             "sun_direction": np.round(world.sun, 4).tolist(),
             "speed_m_s": np.round(speed, 3).tolist(),
             "obstacle_kinds": {str(2 + i): k["name"] for i, k in enumerate(OBSTACLE_KINDS)},
@@ -218,11 +239,12 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
 
 
 def _write_frame(tmp: Path, k: int, image_ext: str, cam, scan, odometry, true_pose,
-                 timing: _Timing | None) -> None:
+                 timing: _Timing | None, labelled: bool = True) -> None:
     t0 = time.perf_counter()
     name = f"{k:010d}"
     atomic_write_bytes(tmp / "image" / f"{name}{image_ext}", encode_image(cam.image, image_ext))
-    atomic_write_bytes(tmp / "labels" / f"{name}.png", encode_image(cam.label))
+    if labelled:
+        atomic_write_bytes(tmp / "labels" / f"{name}.png", encode_image(cam.label))
     save_npy(tmp / "velodyne" / f"{name}.npy", scan.points)
     save_npy(tmp / "odometry" / f"{name}.npy", odometry)
     save_npy(truth_path(tmp, "poses", k), true_pose)
@@ -335,7 +357,8 @@ def verify_manifest(root) -> list[str]:
 
 
 def lidar_only_scans(seed: int = 1000, sequences: int = 6, frames: int = 30, stride: int = 2,
-                     progress: bool = False) -> tuple[list[np.ndarray], list[np.ndarray]]:
+                     progress: bool = False, rig: str = COURSE_RIG
+                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """VLP-16 scans with per-point labels from fresh synthetic scenes, without the camera.
 
     LiDAR-only simulation costs a few milliseconds a scan, so a LiDAR classifier (the
@@ -360,10 +383,10 @@ def lidar_only_scans(seed: int = 1000, sequences: int = 6, frames: int = 30, str
         world = build_world(rng, length=float(s[-1]) + 75.0, curbs=bool(i % 2 == 0),
                             curvy=bool(i % 3 != 1), ego_s_range=(float(s[0]), float(s[-1])),
                             ego_lateral=float(lateral[0]), shadows=False)
-        mount = rng.uniform(1.70, 1.85)
+        mount, tilt = _mount(rng, rig)
         for k in range(0, n, stride):
             (xy,), (heading,) = world.route.at([s[k]], lateral[k])
-            T = se3(_rot_zyx(heading, rng.normal(0, 0.004), rng.normal(0, 0.003)),
+            T = se3(_rot_zyx(heading, tilt + rng.normal(0, 0.004), rng.normal(0, 0.003)),
                     [xy[0], xy[1], mount])
             scan = simulate_vlp16(world, T, rng, VLP16())
             scans.append(scan.points)

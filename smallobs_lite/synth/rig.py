@@ -18,12 +18,21 @@ import numpy as np
 
 from ..data.rings import VLP16_ELEVATIONS_DEG
 
-__all__ = ["RIGS", "ring_ground_distances", "ring_heights", "hittable_rings", "hit_fraction"]
+__all__ = ["RIGS", "COURSE_RIG", "RIG_HEIGHT_SPREAD", "ring_ground_distances", "ring_heights",
+           "hittable_rings", "hit_fraction"]
 
 #: Sensor rigs: (mount height above the road [m], tilt [deg], positive = nose up). "roof"
-#: is the synthetic course's (1.70-1.85 m, level); "low" and "tilted" are where a 15 cm
-#: obstacle at 40-50 m can be hit by some ring.
+#: is a level roof mount like the paper's vehicle; "low" and "tilted" are where a 15 cm
+#: obstacle at 40-50 m can be hit by some ring. The generator draws each sequence's
+#: height within +-RIG_HEIGHT_SPREAD of the rig's.
 RIGS = {"roof": (1.75, 0.0), "low": (1.0, 0.0), "tilted": (1.75, -1.0)}
+RIG_HEIGHT_SPREAD = 0.075  # [m]
+
+#: The rig of the synthetic course (samples and course data): the roof mount pitched 1 deg
+#: nose-down, the one rig of the three that can hit a 15 cm obstacle both at 0-30 m and at
+#: 40-50 m, where the paper reports detections (chapter 02, section 8, gives the table).
+#: The camera is fixed to the LiDAR, so it looks down by the same degree.
+COURSE_RIG = "tilted"
 
 
 def ring_ground_distances(height: float, tilt_deg: float = 0.0,

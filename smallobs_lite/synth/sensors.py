@@ -154,7 +154,7 @@ def _camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
 
 
 def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: int,
-                  height: int, exposure: float = 1.0, timings: dict | None = None
+                  height: int, exposure: float | None = None, timings: dict | None = None
                   ) -> CameraImage:
     """Ray-trace one camera image, with labels, instance ids and depth.
 
@@ -164,7 +164,7 @@ def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: i
     T_world_cam : (4, 4) camera pose (camera optical frame -> world).
     K : (3, 3) intrinsics [px]; pixel (i, j) is centred on (u, v) = (i, j).
     width, height : image size [px].
-    exposure : overall brightness factor.
+    exposure : overall brightness factor (None: the world's, drawn per sequence).
     timings : optional dict that receives "raycast" and "shading" seconds.
     """
     import time
@@ -204,8 +204,12 @@ def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: i
                               tab["label"], tab["instance"]]).astype(np.float32)
     per_px = torch.index_select(torch.from_numpy(packed), 0, gid_t)
     ground = per_px[:, 4] > 0.5
-    a = torch.where(ground, px, px + py).reshape(height, width).numpy()
-    b = torch.where(ground, py, pz).reshape(height, width).numpy()
+    obstacle = per_px[:, 5] >= 2
+    flat = obstacle & ground
+    # A camouflaged obstacle has the asphalt's texture, but not the patch of it that lies
+    # behind it: shifting its lookup makes the outline a texture seam, as on a real stone.
+    a = torch.where(ground, px + 17.3 * flat, px + py).reshape(height, width).numpy()
+    b = torch.where(ground, py + 11.1 * flat, pz).reshape(height, width).numpy()
     fine, coarse = world.noise
     # The fine octave (4 cm cells) fades out where a pixel covers several cells, so that
     # distant asphalt does not sparkle from frame to frame.
@@ -218,15 +222,30 @@ def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: i
     ndotd = (n_t * D).sum(1)
     ndots = n_t @ sun
     diffuse = torch.clamp(torch.where(ndotd > 0, -ndots, ndots), min=0)
+    # Camouflaged obstacles (the asphalt's texture kind on an obstacle) are shaded like the
+    # road around them: only their outline, cast shadow and the LiDAR give them away.
+    diffuse = torch.where(flat, torch.clamp(sun[2], min=0).expand_as(diffuse), diffuse)
     if world.shadow is not None:  # ground shadows from the per-sequence sun-visibility map
-        on_ground = found_t & (pz < world.curb_height + 0.03)
+        on_ground = found_t & (pz < world.curb_height + 0.03) & ~obstacle
         inv = 1.0 / world.shadow_cell
         u = ((px - world.shadow_origin[0]) * inv).reshape(height, width).numpy()
         v = ((py - world.shadow_origin[1]) * inv).reshape(height, width).numpy()
         lit = torch.from_numpy(_sample_grid(world.shadow, u, v)).reshape(-1)
         diffuse = torch.where(on_ground, diffuse * lit, diffuse)
-    gain = (1.0 + per_px[:, 3] * tex) * (0.35 + 0.75 * diffuse)
+        # An obstacle in a building's shadow is dark too: one shadow ray per obstacle
+        # pixel (a few thousand), towards the sun. It starts 1 m along the ray, above any
+        # obstacle (sun >= 30 deg up, obstacles <= 0.5 m), so that it sees what shades the
+        # obstacle, not the obstacle itself (the Lambert term has its own side).
+        sel = torch.nonzero(obstacle & found_t).reshape(-1)
+        if len(sel):
+            origin = torch.stack([px[sel], py[sel], pz[sel]], 1) + 1.0 * sun
+            srays = torch.cat([origin, sun.expand_as(origin)], 1).numpy()
+            occ = world.scene.test_occlusions(o3d.core.Tensor.from_numpy(
+                np.ascontiguousarray(srays, dtype=np.float32)), nthreads=NTHREADS).numpy()
+            diffuse[sel] = diffuse[sel] * torch.from_numpy((~occ).astype(np.float32))
+    gain = (1.0 + per_px[:, 3] * tex) * (world.ambient + world.direct * diffuse)
     # Sky (the table's "miss" row holds its colour): brighter towards the zenith.
+    exposure = world.exposure if exposure is None else exposure
     gain = torch.where(found_t, gain, 0.9 + 0.1 * torch.clamp(dz, 0, 1)) * float(exposure)
     # sRGB(c * g) = sRGB(c) * g^(1/2.2): gamma is applied to the few geometry colours and
     # to the one gain per pixel instead of to three channels per pixel.

@@ -99,13 +99,15 @@ class Obstacle:
     road_coloured: bool
     s: float  # arc length along the route [m]
     lateral: float  # left of the centreline [m]
+    camouflaged: bool = False  # the asphalt's albedo and texture
 
     def to_dict(self) -> dict:
         return {
             "instance": self.instance, "kind": OBSTACLE_KINDS[self.kind]["name"],
             "label": 2 + self.kind, "position": np.round(self.position, 4).tolist(),
             "size": np.round(self.size, 4).tolist(), "yaw": round(float(self.yaw), 4),
-            "road_coloured": self.road_coloured, "s": round(self.s, 3),
+            "road_coloured": self.road_coloured, "camouflaged": self.camouflaged,
+            "s": round(self.s, 3),
             "lateral": round(self.lateral, 3),
         }
 
@@ -149,6 +151,9 @@ class World:
     sun: np.ndarray  # unit vector towards the sun (world)
     noise: tuple[np.ndarray, np.ndarray]  # fine and coarse texture tiles
     num_geometries: int
+    ambient: float = 0.35  # light on every surface (sky), share of the albedo
+    direct: float = 0.75  # sunlight on a surface facing the sun, share of the albedo
+    exposure: float = 1.0  # the camera's brightness factor
     shadow: np.ndarray | None = None  # (H, W) float32 1 lit / 0 shadow on the ground grid
     shadow_origin: tuple[float, float] = (0.0, 0.0)  # world (x, y) of cell (0, 0) [m]
     shadow_cell: float = 0.1  # [m]
@@ -323,11 +328,20 @@ class SceneParams:
     decal_kinds: tuple = (("stain", 0.4), ("patch", 0.3), ("lookalike", 0.3))
     centre_dash_period: float = 9.0  # dashed centre line: 3 m dashes
     obstacle_first: tuple = (6.0, 14.0)  # ahead of the ego's start
-    obstacle_spacing: tuple = (7.0, 20.0)  # between consecutive obstacles
+    obstacle_spacing: tuple = (4.0, 11.0)  # between consecutive obstacles
     obstacle_ahead: float = 60.0  # obstacles stop this far beyond the ego's last position
     obstacle_in_lane: float = 0.5  # share placed in the ego lane (+-1.2 m)
-    road_coloured_fraction: float = 0.4  # share of obstacles coloured close to the asphalt
+    #: Share of obstacles made like the asphalt: its albedo (x 0.92-1.08) and texture, so
+    #: that only shape, shading and the LiDAR give them away (a hard real data set's
+    #: road-coloured stones, bags and debris).
+    camouflaged_fraction: float = 0.35
+    road_coloured_fraction: float = 0.25  # share of the others coloured near the asphalt
     sun_elevation_deg: tuple = (30.0, 60.0)
+    #: Per sequence, how overcast the sky is (0 clear, 1 overcast): the ambient share of
+    #: the light goes from 0.35 to 0.75 and the direct sunlight from 0.75 to 0.30, so
+    #: shadows and shading are strong on clear days and faint on grey ones.
+    overcast: tuple = (0.0, 1.0)
+    exposure: tuple = (0.8, 1.2)  # per sequence, the camera's brightness factor
 
 
 class _Scene:
@@ -434,16 +448,26 @@ class _Scene:
             lat = float(np.clip(lat, -half + 0.4, half - 0.4))
             (xy,), (h,) = self.route.at([s0], lat)
             yaw = float(h + rng.uniform(-np.pi, np.pi))
-            road_col = bool(rng.random() < p.road_coloured_fraction)
-            rgb = road_rgb * rng.uniform(0.8, 1.25) if road_col else np.array(
-                _KIND_RGB[spec["name"]]) * rng.uniform(0.8, 1.15)
+            look = rng.random()
+            camouflaged = bool(look < p.camouflaged_fraction)
+            road_col = camouflaged or bool(
+                look < p.camouflaged_fraction + (1 - p.camouflaged_fraction)
+                * p.road_coloured_fraction)
+            if camouflaged:
+                rgb, texture, tex_kind = road_rgb * rng.uniform(0.92, 1.08), 0.22, TEX_GROUND
+            elif road_col:
+                rgb, texture, tex_kind = road_rgb * rng.uniform(0.8, 1.25), 0.12, TEX_VERTICAL
+            else:
+                rgb, texture, tex_kind = (np.array(_KIND_RGB[spec["name"]])
+                                          * rng.uniform(0.8, 1.15), 0.12, TEX_VERTICAL)
             inst += 1
             v, t = _obstacle_mesh(self.o3d, spec["name"], size, rng)
             v, t = _place(v, t, (xy[0], xy[1], 0.0), yaw)
-            self.b.add(v, t, 2 + kind, rgb, texture=0.12,
+            self.b.add(v, t, 2 + kind, rgb, texture=texture, tex_kind=tex_kind,
                        reflectivity=float(rng.uniform(0.15, 0.5)), instance=inst)
             obstacles.append(Obstacle(inst, kind, np.array([xy[0], xy[1], 0.0]), size, yaw,
-                                      tuple(float(c) for c in rgb), road_col, float(s0), lat))
+                                      tuple(float(c) for c in rgb), road_col, float(s0), lat,
+                                      camouflaged))
             s0 += rng.uniform(*p.obstacle_spacing)
         return obstacles
 
@@ -493,6 +517,11 @@ class _Scene:
         az = self.rng.uniform(0, 2 * np.pi)
         return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
 
+    def lighting(self) -> tuple[float, float, float]:
+        """(ambient, direct, exposure) of the sequence."""
+        c = float(self.rng.uniform(*self.p.overcast))
+        return 0.35 + 0.40 * c, 0.75 - 0.45 * c, float(self.rng.uniform(*self.p.exposure))
+
 
 def build_world(rng: np.random.Generator, *, length: float, curbs: bool, curvy: bool,
                 ego_s_range: tuple[float, float], ego_lateral: float,
@@ -519,10 +548,12 @@ def build_world(rng: np.random.Generator, *, length: float, curbs: bool, curvy: 
     obstacles = sc.add_obstacles(ego_s_range, ego_lateral)
     sc.add_surroundings(obstacles)
     sun = sc.sun()
+    ambient, direct, exposure = sc.lighting()
     noise = (_noise_tile(rng, 512, 4), _noise_tile(rng, 256, 8))
     shadow, origin, cell = _shadow_map(sc.b.scene, sc.o3d, sc.route, sun) if shadows else (
         None, (0.0, 0.0), 0.1)
     return World(scene=sc.b.scene, table=sc.b.table.arrays(), route=sc.route,
                  obstacles=obstacles, curbs=curbs, curb_height=sc.curb_h, sun=sun,
-                 noise=noise, num_geometries=len(sc.b.table.label), shadow=shadow,
-                 shadow_origin=origin, shadow_cell=cell)
+                 noise=noise, num_geometries=len(sc.b.table.label), ambient=ambient,
+                 direct=direct, exposure=exposure, shadow=shadow, shadow_origin=origin,
+                 shadow_cell=cell)
