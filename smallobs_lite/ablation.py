@@ -19,6 +19,10 @@ Protocol, chosen so that no test label builds a test input:
   **never scored**, in any table: their inputs were built with their own labels.
 * Model selection (the kept iterate) uses the validation split only
   (:func:`smallobs_lite.segmenter.train.selection_score`).
+* Training: each seed's RGB network is trained once from scratch (``settings.base``) and
+  every row fine-tunes it (``settings.train``), the 4-channel rows widened with zero
+  weights on the map, as the paper adapted its pretrained RGB networks: rows of one seed
+  share everything but what their input adds.
 * Test metrics are computed at full resolution against the label PNGs (predictions
   upsampled, nearest), dataset-wide as the paper defines them.
 
@@ -111,7 +115,8 @@ class AblationSettings:
     conv1d_epochs: int = 15
     conv1d_sequences: int = 6
     #: Configurations whose seed-0 network is saved as a reference checkpoint (with its
-    #: validation curve) under ``<out>/checkpoints/`` (chapters 07 and 08 load them).
+    #: validation curve) under ``<out>/checkpoints/`` when the run has them (chapters 07
+    #: and 08 load them).
     checkpoints: tuple = ("rgb", "rgb+cm", "rgb+cm+tp")
 
     def to_dict(self) -> dict:
@@ -277,7 +282,8 @@ def _save_reference(out: Path, name: str, model, train, hist: dict,
                         temporal=cfg.get("temporal", "aggregation"),
                         refined={k: v["T"] for k, v in refined.items()}
                         if ext == "refined" else None,
-                        seed=0, ablation_config=name)
+                        seed=0, ablation_config=name,
+                        calibration_frames={k: v["frames"] for k, v in refined.items()})
 
     def curve_of(h: dict) -> dict:
         return {"loss": [round(float(v), 5) for v in h["loss"]],
@@ -386,8 +392,15 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
                                or tuple(s.base.widths) != tuple(s.train.widths)):
         raise ValueError("base and train: the RGB base network and its fine-tuning need the "
                          f"same factor and widths, got {s.base.factor}/{s.train.factor} and "
-                         f"{tuple(s.base.widths)}/{tuple(s.train.widths)}")
+                         f"{tuple(s.base.widths)}/{tuple(s.train.widths)} (set both in the "
+                         "--params file's 'base' and 'train')")
+    bad = [c for c in s.checkpoints if c not in CONFIGS or CONFIGS[c].get("detector")]
+    if bad:
+        raise ValueError(f"checkpoints: {bad} are not configurations with the geometric "
+                         "detector (a checkpoint must rebuild its own inputs); those of "
+                         "the run's configurations that are listed are saved")
     root = Path(data_root).expanduser().resolve()
+    out = None if out is None else Path(out).expanduser().resolve()
     t_start = time.perf_counter()
     splits = {sp: _limit([load_sequence(p) for p in load_split(root, sp)], s.max_frames)
               for sp in ("train", "val", "test")}
@@ -583,6 +596,14 @@ def _interval_tables(record: dict) -> list[str]:
     return lines + [""]
 
 
+def _base_line(s: dict) -> str:
+    base = s.get("base")
+    if not base:
+        return "from scratch, " if "base" in s else ""
+    return (f"each seed's RGB network {base['iters']} iterations from scratch, then per row "
+            "fine-tuned ")
+
+
 def _share(share: float) -> str:
     return "uniform crops" if not share else f"{share:.0%} of the crops on an obstacle"
 
@@ -606,7 +627,8 @@ def format_tables(record: dict) -> str:
              f"Mean ± std over {s['seeds']} seed(s); {record['test_frames_scored']} test frames "
              f"scored at full resolution (each test sequence's first {s['calib_frames']} "
              "labelled frames calibrate its extrinsics and are never scored). Training: "
-             f"{t['iters']} iterations of {t['batch']} crops {tuple(t['crop'] or ())} at 1/"
+             f"{_base_line(s)}{t['iters']} iterations of {t['batch']} crops "
+             f"{tuple(t['crop'] or ())} at 1/"
              f"{t['factor']} resolution ({_share(t.get('obstacle_share', 0.5))}, class "
              f"weights {t.get('weighting', 'log')}), model selection on the validation split "
              f"({t['select']}). {_instances_line(record)}Paper: DeepLabV3+ on the real "

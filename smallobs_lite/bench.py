@@ -189,6 +189,10 @@ def bench_segmenter(frames: int = 20, repeats: int = 3) -> dict[str, float]:
         eight = median_time(lambda: model(x[:8]), repeats * 3, 1)
     out["infer_batch1"] = one
     out["infer_batch8_per_frame"] = eight / 8
+    from .segmenter.train import predict
+
+    xs = x.numpy()
+    out["predict_per_frame"] = median_time(lambda: predict(model, xs), repeats, 1) / len(xs)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     ch, cw = tp.crop or (180, 320)
     xb, yb = torch.rand(tp.batch, 4, ch, cw), torch.randint(0, 3, (tp.batch, ch, cw))
@@ -287,6 +291,9 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
               f"{1 / r['infer_batch1']:5.1f} frames/s")
         print(f"  inference 320x180, batch 8   {r['infer_batch8_per_frame'] * 1e3:7.1f} ms per "
               f"frame  ->  {1 / r['infer_batch8_per_frame']:5.1f} frames/s")
+        print(f"  predict() (the default path: numpy in, classes out) "
+              f"{r['predict_per_frame'] * 1e3:5.1f} ms per frame  ->  "
+              f"{1 / r['predict_per_frame']:5.1f} frames/s")
         print(f"  training step, {r['train_batch']:.0f} crops {r['crop_h']:.0f}x"
               f"{r['crop_w']:.0f} {r['train_step'] * 1e3:6.1f} ms  ->  the recipe's "
               f"{r['iters']:.0f} steps in {r['iters'] * r['train_step'] / 60:.1f} min "

@@ -129,7 +129,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 def _load_params_file(path: str | None) -> dict:
     """A JSON file of parameters: ``{"method": {...}, "train": {...}, "refine": {...}}``
-    (each optional; ``python -m smallobs_lite params --json`` prints the defaults)."""
+    and, for ``ablate``, ``"base"`` (the RGB base network's training); each optional,
+    ``python -m smallobs_lite params --json`` prints the defaults."""
     import json
     from pathlib import Path
 
@@ -142,9 +143,9 @@ def _load_params_file(path: str | None) -> dict:
         d = json.loads(p.read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"--params {p}: not JSON ({exc})") from None
-    if not isinstance(d, dict) or set(d) - {"method", "train", "refine"}:
-        raise ValueError(f"--params {p}: expected an object with keys 'method', 'train' "
-                         f"and/or 'refine' (as `params --json` prints), got "
+    if not isinstance(d, dict) or set(d) - {"method", "train", "refine", "base"}:
+        raise ValueError(f"--params {p}: expected an object with keys 'method', 'train', "
+                         f"'refine' and/or 'base' (as `params --json` prints), got "
                          f"{sorted(d) if isinstance(d, dict) else type(d).__name__}")
     return d
 
@@ -165,8 +166,12 @@ def _train_params(args: argparse.Namespace, default: TrainParams | None = None,
     """TrainParams from --params (its ``section``; without one, ``default``), then the
     single-field flags."""
     d = _load_params_file(getattr(args, "params", None))
-    t = TrainParams.from_dict(d[section], f"--params {section}") if section in d else (
-        default or TrainParams())
+    t = default or TrainParams()
+    if section in d:  # the file's fields on top of the command's own defaults
+        if not isinstance(d[section], dict):
+            raise ValueError(f"--params {section}: expected an object of fields, got "
+                             f"{type(d[section]).__name__}")
+        t = TrainParams.from_dict({**t.to_dict(), **d[section]}, f"--params {section}")
     changes = {k: getattr(args, k) for k in ("iters", "batch", "lr", "eval_every", "factor")
                if getattr(args, k, None) is not None}
     if getattr(args, "crop", None) is not None:
@@ -286,16 +291,27 @@ def _cmd_student_copy(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_ablate(args: argparse.Namespace) -> int:
-    from .ablation import CONFIGS, AblationSettings, run_ablation
+def _ablate_settings(args: argparse.Namespace):
+    """The AblationSettings of an ``ablate`` command line."""
+    from .ablation import CONFIGS, AblationSettings
 
     configs = tuple(args.configs.split(",")) if args.configs else tuple(CONFIGS)
     d = AblationSettings()
+    if args.from_scratch and args.base_iters is not None:
+        raise ValueError("--base-iters: there is no base network with --from-scratch")
     base = None if args.from_scratch else _train_params(
         argparse.Namespace(params=args.params, iters=args.base_iters), d.base, "base")
-    s = AblationSettings(seeds=args.seeds, configs=configs, max_frames=args.max_frames,
-                         calib_frames=args.calib_frames, base=base,
-                         train=_train_params(args, d.train), method=_method_params(args))
+    # From scratch, every row trains with the package's full recipe (TrainParams).
+    train = _train_params(args, TrainParams() if args.from_scratch else d.train)
+    return AblationSettings(seeds=args.seeds, configs=configs, max_frames=args.max_frames,
+                            calib_frames=args.calib_frames, base=base, train=train,
+                            method=_method_params(args))
+
+
+def _cmd_ablate(args: argparse.Namespace) -> int:
+    from .ablation import run_ablation
+
+    s = _ablate_settings(args)
     rec = run_ablation(_data_root(args.data), s, out=args.out)
     from .ablation import format_tables
 
@@ -570,8 +586,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--base-iters", type=int, default=None, help="steps of each seed's RGB "
                     f"base network (default {ab.base.iters})")
     sp.add_argument("--from-scratch", action="store_true", help="train every row from "
-                    "scratch with the --iters recipe instead of fine-tuning the seed's RGB "
-                    "network")
+                    f"scratch with the package's recipe ({tp.iters} steps unless --iters) "
+                    "instead of fine-tuning the seed's RGB network")
     sp.add_argument("--calib-frames", type=int, default=ab.calib_frames,
                     help="labelled frames per sequence that refine its extrinsics (never "
                     "scored in the test split)")

@@ -181,3 +181,27 @@ def test_ablation_bad_inputs(tmp_path):
     (tmp_path / "train").mkdir()
     with pytest.raises(FileNotFoundError, match="no sequence folders"):
         run_ablation(tmp_path, AblationSettings(seeds=1))
+
+
+def test_calibration_frames_of_a_run(tmp_path):
+    """The frames that refined a run's extrinsics are named by its configuration (or, for
+    a reference checkpoint made before, by the ablation.json beside it); without either,
+    scoring it would leak labels, so it is refused."""
+    from smallobs_lite.segmenter.runs import calibration_frames
+
+    assert calibration_frames({"extrinsics": "calib"}) == {}
+    cfg = {"extrinsics": "refined", "calibration_frames": {"a": [0, 2]}}
+    assert calibration_frames(cfg) == {"a": [0, 2]}
+    ck = tmp_path / "results" / "checkpoints" / "rgb+cm.pt"
+    ck.parent.mkdir(parents=True)
+    with pytest.raises(ValueError, match="cannot be scored without leaking labels"):
+        calibration_frames({"extrinsics": "refined"}, ck)
+    (tmp_path / "results" / "ablation.json").write_text(json.dumps(
+        {"extrinsics": {"b": {"frames": [4, 6]}}}))
+    assert calibration_frames({"extrinsics": "refined"}, ck) == {"b": [4, 6]}
+
+
+def test_bad_checkpoint_configurations_are_refused():
+    with pytest.raises(ValueError, match=r"checkpoints: \['cm/ransac'\]"):
+        run_ablation(samples_root(), AblationSettings(checkpoints=("cm/ransac",)),
+                     progress=False)

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+
+import pytest
 
 from smallobs_lite.cli import main
 
@@ -135,3 +138,30 @@ def test_params_command_and_a_params_file(tmp_path, capsys):
     assert "--params method" in err and "confidence.sigma" in err
     assert main(["params"]) == 0
     assert "lidar.d_th" in capsys.readouterr().out
+
+
+def test_ablate_settings_from_the_command_line(tmp_path):
+    """A --params file's train section lands on top of the ablation's fine-tune recipe,
+    --from-scratch trains every row with the package's recipe, and the flags that
+    contradict each other are refused."""
+    from smallobs_lite.cli import _ablate_settings, build_parser
+    from smallobs_lite.params import TrainParams
+
+    def settings(*argv):
+        return _ablate_settings(build_parser().parse_args(["ablate", *argv]))
+
+    d = settings()
+    assert d.base == TrainParams() and (d.train.iters, d.train.lr) == (300, 1e-3)
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps({"train": {"batch": 4}, "base": {"iters": 50}}))
+    s = settings("--params", str(f), "--iters", "20")
+    assert (s.train.batch, s.train.iters, s.train.lr) == (4, 20, 1e-3)
+    assert s.base.iters == 50 and s.base.batch == TrainParams().batch
+    assert settings("--base-iters", "70").base.iters == 70
+    scratch = settings("--from-scratch")
+    assert scratch.base is None and scratch.train == TrainParams()
+    with pytest.raises(ValueError, match="--base-iters: there is no base network"):
+        settings("--from-scratch", "--base-iters", "5")
+    f.write_text(json.dumps({"train": [1]}))
+    with pytest.raises(ValueError, match="--params train: expected an object"):
+        settings("--params", str(f))

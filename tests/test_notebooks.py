@@ -19,7 +19,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 #: why here (and cut its work for the suite, as numpy-tutorials do, not skip).
 #: The course data are made before the notebooks run (conftest.course_data_first, as
 #: `python -m smallobs_lite course-data` makes them for a learner). 06 then trains for
-#: about 2.5 min: the chapter's point is a real, if small, training run.
+#: about 1.5 min: the chapter's point is a real, if small, training run.
 LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 420}
 CELL_TIMEOUT_S = 300
 

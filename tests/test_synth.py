@@ -263,12 +263,17 @@ def test_label_stride_writes_every_other_label(tmp_path):
 
 
 def test_unknown_rig_is_refused(tmp_path):
-    from smallobs_lite.synth.generate import SequenceSpec, generate_sequence
+    from smallobs_lite.synth.generate import SequenceSpec
 
-    with pytest.raises(ValueError, match="unknown rig 'mast'"):
-        generate_sequence(SequenceSpec("val", "x", 2, False, False, rig="mast"),
-                          tmp_path / "x", seed=0, preset="test")
-    assert not any(tmp_path.iterdir())  # nothing half-written
+    with pytest.raises(ValueError, match="x: rig: unknown rig 'mast'"):
+        SequenceSpec("val", "x", 2, False, False, rig="mast")
+    with pytest.raises(ValueError, match="x: label_stride must be a positive integer"):
+        SequenceSpec("val", "x", 2, False, False, label_stride=0)
+    from smallobs_lite.synth import lidar_only_scans
+
+    with pytest.raises(ValueError, match="rig: unknown rig 'mast'"):
+        lidar_only_scans(sequences=1, rig="mast")
+    assert not any(tmp_path.iterdir())  # nothing written
 
 
 def test_camouflaged_obstacles_are_hard_to_see():

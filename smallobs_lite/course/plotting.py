@@ -346,6 +346,56 @@ def idr_by_band(results: dict, ax=None):
     return ax
 
 
+def ablation_intervals(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), figsize=(13, 3.8)):
+    """Table 1's rows of an ablation record: IDR with 95 % bootstrap intervals over
+    physical obstacles on all test instances, on those the LiDAR map covers and on the
+    others (left), and the paired difference of each row to the image-only row (right).
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    from ..ablation import row_interval
+
+    plt = _plt()
+    rows = [r for r in rows if r in record["results"]]
+    subsets = ("all", "covered", "uncovered")
+    fig, (a, b) = plt.subplots(1, 2, figsize=figsize,
+                               gridspec_kw={"width_ratios": [3, 2]})
+    width = 0.8 / max(len(rows), 1)
+    for j, row in enumerate(rows):
+        est = np.array([row_interval(record, row, sub) for sub in subsets])
+        x = np.arange(len(subsets)) + (j - (len(rows) - 1) / 2) * width
+        a.bar(x, est[:, 0], width, label=row, color=f"C{j}")
+        a.errorbar(x, est[:, 0], yerr=[est[:, 0] - est[:, 1], est[:, 2] - est[:, 0]],
+                   fmt="none", ecolor="k", capsize=4, lw=1)
+    inst = record.get("instances") or []
+    n = {"all": len(inst), "covered": sum(1 for i in inst if i.get("covered") is True),
+         "uncovered": sum(1 for i in inst if i.get("covered") is False)}
+    a.set_xticks(np.arange(len(subsets)))
+    a.set_xticklabels([f"{s}\n({n[s]} instance-frames)" for s in subsets])
+    a.set_ylim(0, 1)
+    a.set_ylabel("test IDR (95 % interval)")
+    a.set_title("IDR by the LiDAR map's coverage")
+    a.legend(loc="upper right")
+    others = [r for r in rows if r != "rgb"] if "rgb" in rows else []
+    for j, row in enumerate(others):
+        est = np.array([row_interval(record, row, sub, minus="rgb") for sub in subsets])
+        x = np.arange(len(subsets)) + (j - (len(others) - 1) / 2) * (0.8 / max(len(others), 1))
+        b.bar(x, est[:, 0], 0.8 / max(len(others), 1), color=f"C{rows.index(row)}",
+              label=f"{row} − rgb")
+        b.errorbar(x, est[:, 0], yerr=[est[:, 0] - est[:, 1], est[:, 2] - est[:, 0]],
+                   fmt="none", ecolor="k", capsize=4, lw=1)
+    b.axhline(0, color="k", lw=0.8)
+    b.set_xticks(np.arange(len(subsets)))
+    b.set_xticklabels(subsets)
+    b.set_ylabel("IDR difference (95 % interval)")
+    b.set_title("paired difference to the image-only row" if others else
+                "no image-only row in this record")
+    if others:
+        b.legend(loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
 def ring_histogram(points: np.ndarray, ax=None, n_rings: int | None = None):
     """Points per ring: the first check on a new recording (a missing or nearly empty
     ring, or the wrong ring order, shows at once).

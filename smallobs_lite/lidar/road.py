@@ -208,7 +208,7 @@ def ground_plane(points, params: LidarParams | None = None, **overrides) -> np.n
 
 
 def _ground_mask(points: np.ndarray, rs: RingScan, max_span: float, max_azimuth: float,
-                 distance: float, plane: np.ndarray | None, start: str = "ahead"):
+                 distance: float, plane: np.ndarray | None, start: str = "widest"):
     """LiDAR-only road estimate for roads without curbs: ground plane + dark asphalt.
 
     The RANSAC ground plane (:func:`ground_plane`) of the low points within ``radius``

@@ -17,7 +17,8 @@ import numpy as np
 from ..params import MethodParams, TrainParams
 from .inputs import SegmentationSet, build_set
 
-__all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs", "reference_checkpoint"]
+__all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs", "reference_checkpoint",
+           "calibration_frames"]
 
 #: Extrinsics choices of a run: each sequence's calib.json ``T_cam_lidar``, its
 #: ``T_cam_lidar_coarse``, or "refined": one ``T_cam_lidar`` per sequence stored in the
@@ -97,6 +98,30 @@ def rebuild_inputs(sequences, cfg: dict, source: str = "checkpoint",
     if own_calibration:
         kw["extrinsics"] = None
     return build_set(sequences, kw.pop("input"), kw.pop("params"), progress=progress, **kw)
+
+
+def calibration_frames(cfg: dict, checkpoint=None) -> dict[str, list[int]]:
+    """The frames of each sequence that refined the extrinsics a run's inputs were built
+    with (``{sequence: [frame, ...]}``; empty for calib.json or coarse extrinsics).
+
+    Those frames' labels built their inputs, so they must never be scored. Read from the
+    configuration; a reference checkpoint made before it recorded them takes them from
+    the ``ablation.json`` beside its ``checkpoints/`` folder.
+    """
+    import json
+    from pathlib import Path
+
+    if cfg.get("extrinsics") != "refined":
+        return {}
+    if "calibration_frames" in cfg:
+        return {k: [int(f) for f in v] for k, v in cfg["calibration_frames"].items()}
+    record = None if checkpoint is None else Path(checkpoint).parent.parent / "ablation.json"
+    if record is None or not record.is_file():
+        raise ValueError("calibration_frames: the configuration does not say which frames "
+                         "refined its extrinsics (and no ablation.json beside it does): "
+                         "its inputs cannot be scored without leaking labels")
+    ext = json.loads(record.read_text()).get("extrinsics", {})
+    return {k: [int(f) for f in v["frames"]] for k, v in ext.items()}
 
 
 def reference_checkpoint(config: str = "rgb+cm+tp"):

@@ -98,8 +98,11 @@ class CropSampler:
         return torch.from_numpy(xs), torch.from_numpy(ys)
 
 
-def predict(model, x: np.ndarray, batch: int = 8, device: str = "cpu") -> np.ndarray:
-    """Class predictions (N, h, w) uint8 for inputs (N, C, h, w)."""
+def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu") -> np.ndarray:
+    """Class predictions (N, h, w) uint8 for inputs (N, C, h, w).
+
+    One frame at a time by default: on 2 CPU cores a batch of 8 ran at 16 frames/s and
+    single frames at 20 (``python -m smallobs_lite bench segmenter``)."""
     model.eval()
     out = []
     with torch.no_grad():

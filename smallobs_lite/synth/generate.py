@@ -65,6 +65,18 @@ class SequenceSpec:
     rig: str = COURSE_RIG  # a key of smallobs_lite.synth.rig.RIGS
     label_stride: int = 1  # labels/ holds every label_stride-th frame (from frame 0)
 
+    def __post_init__(self):
+        _check_rig(self.rig, f"{self.name}: rig")
+        if isinstance(self.label_stride, bool) or not isinstance(self.label_stride, int) \
+                or self.label_stride < 1:
+            raise ValueError(f"{self.name}: label_stride must be a positive integer, got "
+                             f"{self.label_stride!r}")
+
+
+def _check_rig(rig: str, what: str) -> None:
+    if rig not in RIGS:
+        raise ValueError(f"{what}: unknown rig {rig!r} (choose from {', '.join(RIGS)})")
+
 
 def _course(n_train=8, n_val=4, n_test=6, frames=50) -> tuple[SequenceSpec, ...]:
     # Validation and test label every other frame (0.1 s apart, 0.5-1 m of travel):
@@ -156,9 +168,6 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
     s, lateral, speed = _trajectory(rng, n, s_start)
     world = build_world(rng, length=float(s[-1]) + 75.0, curbs=spec.curbs, curvy=spec.curvy,
                         ego_s_range=(float(s[0]), float(s[-1])), ego_lateral=float(lateral[0]))
-    if spec.rig not in RIGS:
-        raise ValueError(f"{spec.name}: unknown rig {spec.rig!r} (choose from "
-                         f"{', '.join(RIGS)})")
     K, T_cam_lidar, T_coarse = _camera(rng)
     calib = Calibration(K=K, T_cam_lidar=T_cam_lidar, width=1280, height=720,
                         T_cam_lidar_coarse=T_coarse,
@@ -199,7 +208,7 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
             cam = render_camera(world, T_true @ T_lidar_cam, K, 1280, 720, timings=tim)
             _write_frame(tmp, k, spec.image_ext, cam, scan, _odometry_vector(odo),
                          _odometry_vector(T_true), timing,
-                         labelled=k % max(1, spec.label_stride) == 0)
+                         labelled=k % spec.label_stride == 0)
             if timing is not None:
                 timing.raycast.append(tim["raycast"] + t_lidar)
                 timing.shading.append(tim["shading"])
@@ -370,6 +379,7 @@ def lidar_only_scans(seed: int = 1000, sequences: int = 6, frames: int = 30, str
     -------
     scans : list of (N_i, 5) float32; labels : list of (N_i,) uint8 class labels.
     """
+    _check_rig(rig, "rig")
     scans, labels = [], []
     it = range(sequences)
     if progress:
