@@ -593,6 +593,19 @@ def _interval_tables(record: dict) -> list[str]:
         lines += ["", "## IDR by distance band (mean over seeds)", "",
                   "| row | " + " | ".join(f"{b} ({k})" for b, k in zip(bands, n, strict=True))
                   + " |", "|---|" + "---|" * len(bands)] + rows
+    pdr_rows = []
+    for c, e in res.items():
+        per = [r.get("idr_by_band") for r in e["runs"] if r.get("idr_by_band")]
+        if per and all("pdr" in b for b in per[0]):
+            vals = np.nanmean([[b["pdr"] for b in p] for p in per], axis=0)
+            pdr_rows.append(f"| {c} | " + " | ".join(
+                "–" if not np.isfinite(v) else f"{v:.2f}" for v in vals) + " |")
+    if bands and pdr_rows:
+        lines += ["", "## PDR by distance band (mean over seeds)", "",
+                  "| row | " + " | ".join(bands) + " |", "|---|" + "---|" * len(bands)] + pdr_rows
+    if bands:
+        lines += ["", "iFDR and mIoU have no distance band: a false blob has no ground-truth "
+                  "distance, and the IoU counts pixels per class."]
     return lines + [""]
 
 

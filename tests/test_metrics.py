@@ -74,6 +74,16 @@ def test_idr_by_band_and_bad_input():
     m.add(pred, lab, instance_distance=lambda mask: 5.0 if mask[:, :4].any() else 33.0)
     bands = {b["band"]: b for b in m.result()["idr_by_band"]}
     assert bands["0-10 m"]["instances"] == 1 and bands["30-40 m"]["idr"] == 1.0
+    assert bands["0-10 m"]["pdr"] == 1.0 and np.isnan(bands["50-60 m"]["pdr"])
+    # Half of the near instance predicted road: its band's PDR halves, the far one's not.
+    near = np.argwhere((lab >= 2) & (np.arange(lab.shape[1])[None, :] < 4))
+    half = pred.copy()
+    half[tuple(near[: len(near) // 2].T)] = 1
+    m = SegmentationMetrics()
+    m.add(half, lab, instance_distance=lambda mask: 5.0 if mask[:, :4].any() else 33.0)
+    bands = {b["band"]: b for b in m.result()["idr_by_band"]}
+    assert bands["0-10 m"]["pdr"] == (len(near) - len(near) // 2) / len(near)
+    assert bands["30-40 m"]["pdr"] == 1.0
     with pytest.raises(ValueError, match="label values must be 0-9"):
         frame_counts(pred, np.full((10, 10), 12, np.uint8))
     with pytest.raises(ValueError, match="differ in size"):

@@ -46,7 +46,7 @@ def frame_counts(pred: np.ndarray, label: np.ndarray, restrict_to_road: bool = F
     gt_ob = g == 2
     pr_ob = p == 2
     ids, n = obstacle_instances(gt_ob)
-    detected = []
+    detected, sizes, hits = [], np.zeros(0, np.int64), np.zeros(0, np.int64)
     if n:
         sizes = np.bincount(ids.ravel(), minlength=n + 1)[1:]
         hits = np.bincount(ids[pr_ob], minlength=n + 1)[1:]
@@ -70,6 +70,7 @@ def frame_counts(pred: np.ndarray, label: np.ndarray, restrict_to_road: bool = F
         false = int((overlap == 0).sum())
     return {"confusion": conf, "instances": n, "detected": int(sum(detected)),
             "detected_flags": detected, "distances": band, "covered": cov, "keys": keys,
+            "instance_pixels": sizes.tolist(), "instance_hits": hits.tolist(),
             "pred_components": m,
             "false_components": false, "gt_pixels": int(gt_ob.sum()),
             "tp_pixels": int((gt_ob & pr_ob).sum())}
@@ -162,11 +163,13 @@ class SegmentationMetrics:
         if c["instances"]:
             self.frame_idr.append(c["detected"] / c["instances"])
         if self.band_counts is None:
-            self.band_counts = np.zeros((len(self.bands), 2), np.int64)
-        for d, det in zip(c["distances"], c["detected_flags"], strict=False):
+            # per band: instances, detected, their pixels, their pixels predicted obstacle
+            self.band_counts = np.zeros((len(self.bands), 4), np.int64)
+        for d, det, px, hit in zip(c["distances"], c["detected_flags"], c["instance_pixels"],
+                                   c["instance_hits"], strict=False):
             for b, (lo, hi) in enumerate(self.bands):
                 if lo <= d < hi:
-                    self.band_counts[b] += [1, det]
+                    self.band_counts[b] += [1, det, px, hit]
         return c
 
     def result(self) -> dict:
@@ -199,8 +202,12 @@ class SegmentationMetrics:
             out["idr_ci95"] = list(bootstrap_idr([(r[1], r[4]) for r in self.records]))
             out["obstacles"] = len({r[1] for r in self.records})
         if self.band_counts is not None:
+            # PDR by band: pixels of the band's instances predicted obstacle. iFDR and
+            # mIoU have no band: a false blob has no ground-truth distance, and the IoU
+            # is a per-class pixel count.
             out["idr_by_band"] = [
                 {"band": f"{lo}-{hi} m", "instances": int(n), "detected": int(d),
-                 "idr": d / n if n else nan}
-                for (lo, hi), (n, d) in zip(self.bands, self.band_counts.tolist(), strict=True)]
+                 "idr": d / n if n else nan, "pdr": t / px if px else nan}
+                for (lo, hi), (n, d, px, t) in zip(self.bands, self.band_counts.tolist(),
+                                                   strict=True)]
         return out
