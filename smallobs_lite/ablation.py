@@ -455,15 +455,13 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         t_build = time.perf_counter() - t
         runs = []
         for seed in range(int(s.seeds)):
-            init = None
-            if s.base is not None:
-                init = base_model(seed)[0]
-                if sets["train"].x.shape[1] == 4:
-                    init = widen_first_conv(init, "zero")
+            init, base_hist = base_model(seed) if s.base is not None else (None, None)
+            if init is not None and sets["train"].x.shape[1] == 4:
+                init = widen_first_conv(init, "zero")
             model, hist = train_segmenter(sets["train"], sets["val"], s.train, seed=seed,
                                           progress=progress, init_model=init)
-            if s.base is not None:
-                hist["base"] = bases[seed][1]
+            if base_hist is not None:
+                hist["base"] = base_hist
             r = _score(model, sets["test"], truth)
             if out is not None and seed == 0 and name in s.checkpoints:
                 _save_reference(Path(out), name, model, sets["train"], hist, s, refined)
@@ -578,28 +576,12 @@ def _interval_tables(record: dict) -> list[str]:
                 lines.append(f"| {c} | " + " | ".join(
                     _ci(row_interval(record, c, sub, minus="rgb"))
                     for sub in ("all", "covered", "uncovered")) + " |")
-    bands = None
-    rows = []
-    for c, e in res.items():
-        per = [r.get("idr_by_band") for r in e["runs"] if r.get("idr_by_band")]
-        if not per:
-            continue
-        bands = [b["band"] for b in per[0]]
-        vals = np.nanmean([[b["idr"] for b in p] for p in per], axis=0)
-        n = [b["instances"] for b in per[0]]
-        rows.append(f"| {c} | " + " | ".join("–" if not np.isfinite(v) else f"{v:.2f}"
-                                            for v in vals) + " |")
+    bands, n, rows = _band_rows(res, "idr")
     if bands:
         lines += ["", "## IDR by distance band (mean over seeds)", "",
                   "| row | " + " | ".join(f"{b} ({k})" for b, k in zip(bands, n, strict=True))
                   + " |", "|---|" + "---|" * len(bands)] + rows
-    pdr_rows = []
-    for c, e in res.items():
-        per = [r.get("idr_by_band") for r in e["runs"] if r.get("idr_by_band")]
-        if per and all("pdr" in b for b in per[0]):
-            vals = np.nanmean([[b["pdr"] for b in p] for p in per], axis=0)
-            pdr_rows.append(f"| {c} | " + " | ".join(
-                "–" if not np.isfinite(v) else f"{v:.2f}" for v in vals) + " |")
+    _, _, pdr_rows = _band_rows(res, "pdr")
     if bands and pdr_rows:
         lines += ["", "## PDR by distance band (mean over seeds)", "",
                   "| row | " + " | ".join(bands) + " |", "|---|" + "---|" * len(bands)] + pdr_rows
@@ -615,6 +597,22 @@ def _base_line(s: dict) -> str:
         return "from scratch, " if "base" in s else ""
     return (f"each seed's RGB network {base['iters']} iterations from scratch, then per row "
             "fine-tuned ")
+
+
+def _band_rows(res: dict, key: str):
+    """(bands, instances per band, table rows) of one per-band metric, mean over seeds;
+    rows whose runs lack the metric are left out (records made before it existed)."""
+    bands, n, rows = None, None, []
+    for c, e in res.items():
+        per = [r.get("idr_by_band") for r in e["runs"] if r.get("idr_by_band")]
+        if not per or not all(key in b for b in per[0]):
+            continue
+        bands = [b["band"] for b in per[0]]
+        n = [b["instances"] for b in per[0]]
+        vals = np.nanmean([[b[key] for b in p] for p in per], axis=0)
+        rows.append(f"| {c} | " + " | ".join("–" if not np.isfinite(v) else f"{v:.2f}"
+                                            for v in vals) + " |")
+    return bands, n, rows
 
 
 def _share(share: float) -> str:

@@ -360,13 +360,19 @@ def ablation_intervals(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), figsiz
     subsets = ("all", "covered", "uncovered")
     fig, (a, b) = plt.subplots(1, 2, figsize=figsize,
                                gridspec_kw={"width_ratios": [3, 2]})
-    width = 0.8 / max(len(rows), 1)
-    for j, row in enumerate(rows):
-        est = np.array([row_interval(record, row, sub) for sub in subsets])
-        x = np.arange(len(subsets)) + (j - (len(rows) - 1) / 2) * width
-        a.bar(x, est[:, 0], width, label=row, color=f"C{j}")
-        a.errorbar(x, est[:, 0], yerr=[est[:, 0] - est[:, 1], est[:, 2] - est[:, 0]],
-                   fmt="none", ecolor="k", capsize=4, lw=1)
+
+    def bars(ax, group, minus=None):
+        """One bar per subset and row of ``group``, each with its 95 % interval."""
+        width = 0.8 / max(len(group), 1)
+        for j, row in enumerate(group):
+            est = np.array([row_interval(record, row, sub, minus=minus) for sub in subsets])
+            x = np.arange(len(subsets)) + (j - (len(group) - 1) / 2) * width
+            ax.bar(x, est[:, 0], width, color=f"C{rows.index(row)}",
+                   label=row if minus is None else f"{row} − {minus}")
+            ax.errorbar(x, est[:, 0], yerr=[est[:, 0] - est[:, 1], est[:, 2] - est[:, 0]],
+                        fmt="none", ecolor="k", capsize=4, lw=1)
+
+    bars(a, rows)
     inst = record.get("instances") or []
     n = {"all": len(inst), "covered": sum(1 for i in inst if i.get("covered") is True),
          "uncovered": sum(1 for i in inst if i.get("covered") is False)}
@@ -377,13 +383,7 @@ def ablation_intervals(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), figsiz
     a.set_title("IDR by the LiDAR map's coverage")
     a.legend(loc="upper right")
     others = [r for r in rows if r != "rgb"] if "rgb" in rows else []
-    for j, row in enumerate(others):
-        est = np.array([row_interval(record, row, sub, minus="rgb") for sub in subsets])
-        x = np.arange(len(subsets)) + (j - (len(others) - 1) / 2) * (0.8 / max(len(others), 1))
-        b.bar(x, est[:, 0], 0.8 / max(len(others), 1), color=f"C{rows.index(row)}",
-              label=f"{row} − rgb")
-        b.errorbar(x, est[:, 0], yerr=[est[:, 0] - est[:, 1], est[:, 2] - est[:, 0]],
-                   fmt="none", ecolor="k", capsize=4, lw=1)
+    bars(b, others, minus="rgb")
     b.axhline(0, color="k", lw=0.8)
     b.set_xticks(np.arange(len(subsets)))
     b.set_xticklabels(subsets)

@@ -68,13 +68,17 @@ def summarise_visibility(rows: list[dict], bands=DISTANCE_BANDS) -> list[dict]:
     return out
 
 
-def obstacle_contrast(seq_dir, min_pixels: int = 12, ring_px: int = 6) -> list[dict]:
+def obstacle_contrast(seq_dir, min_pixels: int = 12, ring_px: int = 6,
+                      visibility: list[dict] | None = None) -> list[dict]:
     """Grey-level contrast of each visible obstacle to the road around it, in units of
     the road texture's standard deviation: ``|mean(obstacle) - mean(ring)| / std(ring)``,
     where the ring is the road pixels within ``ring_px`` pixels of the obstacle's mask.
 
     A contrast under 1 means the obstacle is about as far from the road's mean grey as
     the road's own texture: the image alone barely shows it (shape and shading may).
+
+    ``visibility`` : the sequence's :func:`obstacle_visibility` rows for ``min_pixels``, if
+    already computed (they are read from the ground truth otherwise).
 
     Returns
     -------
@@ -89,8 +93,9 @@ def obstacle_contrast(seq_dir, min_pixels: int = 12, ring_px: int = 6) -> list[d
     from ..data.sequence import load_sequence
 
     seq = load_sequence(seq_dir)
-    dist = {(r["frame"], r["instance"]): r["distance"]
-            for r in obstacle_visibility(seq_dir, min_pixels)}
+    if visibility is None:
+        visibility = obstacle_visibility(seq_dir, min_pixels)
+    dist = {(r["frame"], r["instance"]): r["distance"] for r in visibility}
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
     rows = []
     for k in sorted({f for f, _ in dist}):
@@ -140,10 +145,12 @@ def world_statistics(root, bands=DISTANCE_BANDS, min_pixels: int = 12) -> dict:
         for seq in seqs:
             labelled = {int(p.stem) for p in (seq / "labels").glob("*.png")}
             frames += len(labelled)
-            vis = [r for r in obstacle_visibility(seq, min_pixels) if r["frame"] in labelled]
+            every = obstacle_visibility(seq, min_pixels)
+            vis = [r for r in every if r["frame"] in labelled]
             rows += vis
             distinct |= {(seq.name, r["instance"]) for r in vis}
-            contrast += [r["contrast"] for r in obstacle_contrast(seq, min_pixels)]
+            contrast += [r["contrast"] for r in obstacle_contrast(seq, min_pixels,
+                                                                  visibility=every)]
             scene = json.loads(truth_path(seq, "scene").read_text())
             if "lighting" in scene:
                 lighting.append(scene["lighting"])
