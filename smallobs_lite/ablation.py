@@ -13,10 +13,14 @@ Table 6    extrinsics coarse / refined, σ = 5 and 7 px (rgb+cm)
 
 Protocol, chosen so that no test label builds a test input:
 
-* Each sequence has its own rig, so its extrinsics are refined (Hausdorff, chapter 05)
-  from its coarse ones on its first ``calib_frames`` labelled frames — the annotations
-  correct the calibration, as in the paper. In the test split those calibration frames are
-  **never scored**, in any table: their inputs were built with their own labels.
+* The extrinsics are refined once, as in the paper: all sequences were recorded with one
+  rig (one camera, one coarse calibration), and the Hausdorff refinement (chapter 05, with
+  its road-edge term) is run on ``calib_frames`` labelled frames of each *training*
+  sequence, pooled, from the coarse extrinsics. No validation or test label enters it, and
+  every test frame is scored. ``calibration="per-sequence"`` (the earlier protocol, for
+  data whose sequences have rigs of their own) refines each sequence on its own first
+  ``calib_frames`` labelled frames; test frames used so are **never scored**, in any
+  table: their inputs were built with their own labels.
 * Model selection (the kept iterate) uses the validation split only
   (:func:`smallobs_lite.segmenter.train.selection_score`).
 * Training: each seed's RGB network is trained once from scratch (``settings.base``) and
@@ -44,7 +48,8 @@ from .data.truth import has_truth
 from .params import LidarParams, MethodParams, RefineParams, TrainParams
 
 __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
-           "format_tables", "refine_split_extrinsics", "instance_distance", "config_params",
+           "format_tables", "refine_split_extrinsics", "refine_pooled_extrinsics",
+           "CALIBRATIONS", "instance_distance", "config_params",
            "instance_identity", "reference_coverage", "row_interval"]
 
 #: Input configurations: name -> build_set arguments (extrinsics "refined" = per sequence).
@@ -59,6 +64,8 @@ CONFIGS: dict[str, dict] = {
     "cm/coarse-s5": {"input": "rgb+cm", "extrinsics": "coarse", "sigma": 5.0},
     "cm/coarse-s7": {"input": "rgb+cm", "extrinsics": "coarse", "sigma": 7.0},
     "cm/refined-s7": {"input": "rgb+cm", "extrinsics": "refined", "sigma": 7.0},
+    # The synthetic world knows the true extrinsics (calib.json): the refinement's ceiling.
+    "cm/true-s5": {"input": "rgb+cm", "extrinsics": "calib", "sigma": 5.0},
 }
 
 #: Table -> rows (label, configuration).
@@ -72,7 +79,8 @@ TABLES: dict[str, list[tuple[str, str]]] = {
     "Table 6 (extrinsics, sigma)": [("Coarse, σ 5", "cm/coarse-s5"),
                                     ("Coarse, σ 7", "cm/coarse-s7"),
                                     ("Refined, σ 5", "rgb+cm"),
-                                    ("Refined, σ 7", "cm/refined-s7")],
+                                    ("Refined, σ 7", "cm/refined-s7"),
+                                    ("calib.json (synthetic: true), σ 5", "cm/true-s5")],
 }
 
 #: The paper's numbers (DeepLabV3+) for the same rows: IDR, iFDR, PDR, mIoU (None: not
@@ -82,7 +90,7 @@ PAPER: dict[str, tuple] = {
     "rgb+cm+tp": (0.60, 0.18, 0.60, 0.76), "cm/ransac": (0.424, None, 0.43, None),
     "cm/conv1d": (0.421, None, 0.373, None), "tp/forward": (0.52, 0.23, 0.43, None),
     "cm/coarse-s5": (0.412, 0.263, 0.363, None), "cm/coarse-s7": (0.426, 0.217, 0.36, None),
-    "cm/refined-s7": (0.49, 0.22, 0.464, None),
+    "cm/refined-s7": (0.49, 0.22, 0.464, None), "cm/true-s5": (None, None, None, None),
 }
 
 METRICS = ("idr", "ifdr", "pdr", "miou")
@@ -101,6 +109,10 @@ class AblationSettings:
     """
 
     seeds: int = 3
+    #: "pooled": one refinement on the training split (``calib_frames`` frames of each
+    #: training sequence, evenly spaced), the paper's protocol; "per-sequence": each
+    #: sequence on its own first ``calib_frames`` labelled frames.
+    calibration: str = "pooled"
     calib_frames: int = 8
     configs: tuple = tuple(CONFIGS)
     max_frames: int | None = None  # per sequence, for the reduced CI run
@@ -229,6 +241,77 @@ def refine_split_extrinsics(sequences, calib_frames: int = AblationSettings.cali
     return out
 
 
+CALIBRATIONS = ("pooled", "per-sequence")
+
+
+def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSettings.calib_frames,
+                             refine: RefineParams | None = None,
+                             lidar: LidarParams | None = None) -> dict[str, dict]:
+    """One Hausdorff refinement of the rig's ``T_cam_lidar`` from its coarse extrinsics,
+    on ``calib_frames`` labelled frames of each training sequence (evenly spaced, pooled:
+    :func:`smallobs_lite.extrinsics.refine.pool_samples`), given to every sequence.
+
+    ``train`` and ``sequences`` must all share one rig (checked). Returns the same
+    mapping as :func:`refine_split_extrinsics`, one entry per sequence of ``sequences``
+    with the one refined ``T``; ``frames`` lists, per training sequence, its frames that
+    refined it (empty for the others: none of their labels was used), and ``pooled``
+    holds the refinement's summary (frames, samples, loss, per-axis errors where the
+    truth is known).
+    """
+    from .data import Sequence, load_sequence
+    from .extrinsics.refine import (
+        axis_errors,
+        extrinsic_error,
+        pool_samples,
+        refine_extrinsics,
+        same_rig,
+    )
+
+    def as_seq(s):
+        return s if isinstance(s, Sequence) else load_sequence(s)
+
+    train = [as_seq(s) for s in train]
+    seqs = [as_seq(s) for s in sequences]
+    same_rig([s.calibration for s in train + seqs], "the ablation's sequences (pooled "
+             "calibration: use calibration='per-sequence' for sequences of several rigs)",
+             names=[s.name for s in train + seqs])
+    c = train[0].calibration
+    if c.T_cam_lidar_coarse is None:
+        raise ValueError(f"{train[0].path / 'calib.json'}: field 'T_cam_lidar_coarse' is "
+                         "absent; the ablation refines from the coarse extrinsics")
+    T0 = c.T_cam_lidar_coarse
+    samples = pool_samples(train, frames_per_sequence=calib_frames, select="detector",
+                           T_init=T0, params=refine, lidar=lidar)
+    used: dict[str, list[int]] = {}
+    for smp in samples:
+        used.setdefault(smp.sequence, set()).add(int(smp.index))
+    summary = {"frames": sum(len(v) for v in used.values()), "samples": len(samples),
+               "sequences": [s.name for s in train]}
+    if samples:
+        res = refine_extrinsics(samples, c, T0, refine)
+        T = res.T
+        summary.update(loss=(float(res.initial_loss), float(res.final_loss)),
+                       flags=list(res.flags), seconds=round(res.seconds, 2),
+                       weak_steps=[round(float(v), 4) for v in res.weak_steps])
+    else:
+        T = T0
+        summary.update(loss=None, flags=["no refinement samples: coarse extrinsics kept"])
+    if has_truth(train[0]):
+        summary["axis_error_before"] = [round(float(v), 4) for v in
+                                        axis_errors(T0, c.T_cam_lidar)]
+        summary["axis_error_after"] = [round(float(v), 4) for v in
+                                       axis_errors(T, c.T_cam_lidar)]
+    out = {}
+    for seq in seqs:
+        entry = {"T": np.asarray(T).tolist(), "frames": sorted(used.get(seq.name, ())),
+                 "pooled": summary}
+        if has_truth(seq):
+            entry["error_before"] = extrinsic_error(T0, seq.calibration.T_cam_lidar)
+            entry["error_after"] = extrinsic_error(T, seq.calibration.T_cam_lidar)
+        out[seq.name] = entry
+    return out
+
+
 def _detector(name: str | None, cache: dict, settings: AblationSettings):
     if name in (None, "geometric"):
         return None
@@ -263,6 +346,8 @@ def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache:
     ext = kw.pop("extrinsics", None)
     if ext == "refined":
         ext = {name: np.asarray(e["T"]) for name, e in refined.items()}
+    elif ext == "calib":  # each sequence's calib.json (synthetic: the true extrinsics)
+        ext = None
     det = _detector(kw.pop("detector", None), cache, settings)
     kw.pop("sigma", None)
     return build_set(seqs, kw.pop("input"), config_params(config, settings.method),
@@ -388,6 +473,13 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         raise ValueError(f"configs: unknown {unknown} (choose from {', '.join(CONFIGS)})")
     if int(s.seeds) < 1:
         raise ValueError(f"--seeds: expected at least 1, got {s.seeds}")
+    if s.calibration not in CALIBRATIONS:
+        raise ValueError(f"--calibration: expected one of {CALIBRATIONS}, got "
+                         f"{s.calibration!r}")
+    if isinstance(s.calib_frames, bool) or not isinstance(s.calib_frames, int) or \
+            s.calib_frames < 1:
+        raise ValueError(f"--calib-frames: expected a positive integer, got "
+                         f"{s.calib_frames!r}")
     if s.base is not None and (s.base.factor != s.train.factor
                                or tuple(s.base.widths) != tuple(s.train.widths)):
         raise ValueError("base and train: the RGB base network and its fine-tuning need the "
@@ -409,8 +501,13 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
             raise ValueError(f"{root / sp}: the {sp} split has no sequences")
     timing = {}
     t = time.perf_counter()
-    refined = refine_split_extrinsics([q for v in splits.values() for q in v], s.calib_frames,
-                                      s.refine, s.method.lidar, progress=progress)
+    every = [q for v in splits.values() for q in v]
+    if s.calibration == "pooled":
+        refined = refine_pooled_extrinsics(splits["train"], every, s.calib_frames, s.refine,
+                                           s.method.lidar)
+    else:
+        refined = refine_split_extrinsics(every, s.calib_frames, s.refine, s.method.lidar,
+                                          progress=progress)
     timing["refine_extrinsics_s"] = time.perf_counter() - t
     truth = {}
     for seq in splits["test"]:
@@ -420,7 +517,9 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
                 truth[(seq.name, int(k))] = None
     if not truth:
         raise ValueError(f"{root / 'test'}: no labelled test frame left after the "
-                         f"{s.calib_frames} calibration frames of each sequence")
+                         f"{s.calib_frames} calibration frames of each sequence"
+                         if s.calibration == "per-sequence" else
+                         f"{root / 'test'}: no labelled test frame")
     covered = reference_coverage(splits["test"], truth, s.method, refined)
     for seq in splits["test"]:
         has_gt = has_truth(seq)
@@ -537,6 +636,8 @@ def _command(s: dict) -> str:
     for key, flag in (("iters", "--iters"), ("eval_every", "--eval-every")):
         if t.get(key) != getattr(d.train, key):
             cmd += f" {flag} {t[key]}"
+    if s.get("calibration", "per-sequence") != d.calibration:
+        cmd += f" --calibration {s.get('calibration', 'per-sequence')}"
     for key, flag in (("calib_frames", "--calib-frames"), ("max_frames", "--max-frames")):
         if s.get(key) != getattr(d, key):
             cmd += f" {flag} {s[key]}"
@@ -629,6 +730,14 @@ def _instances_line(record: dict) -> str:
             f"The scored frames hold {len(inst)} obstacle instance-frames. ")
 
 
+def _calibration_line(s: dict) -> str:
+    if s.get("calibration", "per-sequence") == "pooled":
+        return (f"the extrinsics refined once on {s['calib_frames']} labelled frames of each "
+                "training sequence, pooled; every test frame scored")
+    return (f"each test sequence's first {s['calib_frames']} labelled frames calibrate its "
+            "extrinsics and are never scored")
+
+
 def format_tables(record: dict) -> str:
     """The markdown tables (mean ± std over seeds, the paper's numbers beside)."""
     s = record["settings"]
@@ -636,8 +745,7 @@ def format_tables(record: dict) -> str:
     res = record["results"]
     lines = ["# Ablations on the synthetic course data", "",
              f"Mean ± std over {s['seeds']} seed(s); {record['test_frames_scored']} test frames "
-             f"scored at full resolution (each test sequence's first {s['calib_frames']} "
-             "labelled frames calibrate its extrinsics and are never scored). Training: "
+             f"scored at full resolution ({_calibration_line(s)}). Training: "
              f"{_base_line(s)}{t['iters']} iterations of {t['batch']} crops "
              f"{tuple(t['crop'] or ())} at 1/"
              f"{t['factor']} resolution ({_share(t.get('obstacle_share', 0.5))}, class "
@@ -664,7 +772,20 @@ def format_tables(record: dict) -> str:
     lines += _interval_tables(record)
     ext = record.get("extrinsics", {})
     errs = [(e["error_before"], e["error_after"]) for e in ext.values() if "error_after" in e]
-    if errs:
+    pooled = next((e["pooled"] for e in ext.values() if "pooled" in e), None)
+    if pooled is not None and "axis_error_after" in pooled:
+        b, a = pooled["axis_error_before"], pooled["axis_error_after"]
+        lines += ["## Extrinsics of the rig (true ones known: synthetic)", "",
+                  f"One refinement on {pooled['frames']} training frames "
+                  f"({pooled['samples']} samples, from the coarse extrinsics; road-edge "
+                  f"weight {s.get('refine', {}).get('edge', 0):g}):", "",
+                  "| | pitch ° | yaw ° | roll ° | x cm | y cm | z cm |",
+                  "|---|---|---|---|---|---|---|",
+                  "| coarse | " + " | ".join(f"{v:.3f}" if i < 3 else f"{v:.2f}"
+                                             for i, v in enumerate(b)) + " |",
+                  "| refined | " + " | ".join(f"{v:.3f}" if i < 3 else f"{v:.2f}"
+                                              for i, v in enumerate(a)) + " |", ""]
+    elif errs:
         b = np.array([e[0] for e in errs])
         a = np.array([e[1] for e in errs])
         lines += ["## Extrinsics of the sequences (true ones known: synthetic)", "",

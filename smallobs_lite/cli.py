@@ -70,61 +70,146 @@ def _parse_frames(text: str | None, seq) -> list[int] | None:
         raise ValueError(f"--frames: expected START:STOP or a comma list, got {text!r}") from None
 
 
+def _calibration_sequences(paths: list[str]):
+    """Sequences named on the command line: sequence folders, or split folders holding
+    them (``course/train``)."""
+    from pathlib import Path
+
+    from .data import load_sequence
+
+    seqs = []
+    for text in paths:
+        p = Path(text).expanduser().resolve()
+        if p.is_dir() and not (p / "calib.json").is_file():
+            inner = sorted(q for q in p.iterdir() if (q / "calib.json").is_file())
+            if not inner:
+                raise ValueError(f"{p}: neither a sequence folder (no calib.json) nor a "
+                                 "folder of sequences")
+            seqs += [load_sequence(q) for q in inner]
+        else:
+            seqs.append(load_sequence(p))
+    return seqs
+
+
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from .data import load_sequence
     from .data.truth import has_truth
-    from .extrinsics.refine import axis_errors, extrinsic_error, make_samples, refine_extrinsics
+    from .extrinsics.observability import XI_NAMES
+    from .extrinsics.refine import (
+        axis_errors,
+        make_samples,
+        pool_samples,
+        refine_extrinsics,
+        same_rig,
+    )
 
-    seq = load_sequence(args.sequence)
+    seqs = _calibration_sequences(args.sequence)
+    pooled = len(seqs) > 1
+    if pooled and args.frames is not None:
+        raise ValueError("--frames: several sequences are pooled; use --frames-per-sequence")
+    if pooled:
+        same_rig([q.calibration for q in seqs], "calibrate", names=[str(q.path) for q in seqs])
+    seq = seqs[0]
     c = seq.calibration
     if args.init == "coarse" and c.T_cam_lidar_coarse is None:
         raise ValueError(f"{seq.path / 'calib.json'}: field 'T_cam_lidar_coarse' is absent; "
                          "use --init current")
     T0 = c.T_cam_lidar_coarse if args.init == "coarse" else c.T_cam_lidar
-    frames = _parse_frames(args.frames, seq)
     out = Path(args.out).expanduser().resolve() if args.out else None
     if out is not None and out.exists() and not args.overwrite:
         raise FileExistsError(f"--out {out}: exists (pass --overwrite to replace it)")
     method = _method_params(args)
     refine = RefineParams.from_dict(_load_params_file(args.params).get("refine"),
                                     "--params refine")
-    if args.loss is not None:
-        refine = refine.replace(loss=args.loss)
-    samples = make_samples(seq, frames=frames, select=args.select, T_init=T0, params=refine,
-                           lidar=method.lidar)
-    if not samples:
+    flags = {k: getattr(args, k) for k in ("loss", "edge", "prior") if getattr(args, k)
+             is not None}
+    if args.weak_max is not None:
+        flags["weak_max"] = None if args.weak_max.lower() == "none" else \
+            _number(args.weak_max, "--weak-max")
+    refine = refine.replace(**flags)
+    if pooled:
+        samples = pool_samples(seqs, frames_per_sequence=args.frames_per_sequence,
+                               select=args.select, T_init=T0, params=refine,
+                               lidar=method.lidar)
+    else:
+        samples = make_samples(seq, frames=_parse_frames(args.frames, seq), select=args.select,
+                               T_init=T0, params=refine, lidar=method.lidar)
+    if not any(s.kind == "obstacle" for s in samples) and not refine.edge:
         raise ValueError(f"{seq.path}: no frame with labelled obstacles and LiDAR obstacle "
                          "points near them")
     res = refine_extrinsics(samples, c, T0, refine)
-    n_pts = sum(len(s.points) for s in samples)
-    print(f"sequence   {seq.name}: {len({s.index for s in samples})} frames, "
-          f"{len(samples)} obstacles, {n_pts} points ({args.select})")
-    print(f"loss       {refine.loss}: {res.initial_loss:.2f} px -> {res.final_loss:.2f} px in "
-          f"{res.iterations} iterations, {res.seconds:.1f} s")
-    if has_truth(seq) and args.init == "coarse":
-        for name, T in (("before", T0), ("after", res.T)):
-            rot, trans = extrinsic_error(T, c.T_cam_lidar)
+    obst = [s for s in samples if s.kind == "obstacle"]
+    edges = [s for s in samples if s.kind == "edge"]
+    name = seq.name if not pooled else f"{len(seqs)} sequences pooled ({seqs[0].name} ...)"
+    print(f"sequence   {name}: {len({(s.sequence, s.index) for s in samples})} frames, "
+          f"{len(obst)} obstacles, {sum(len(s.points) for s in obst)} points ({args.select})"
+          + (f", {sum(len(s.points) for s in edges)} road-edge points" if edges else ""))
+    ob = res.observability
+    print("observe    largest point shift [px] per 0.1 deg / 2 cm step along each singular "
+          f"direction (weak below {refine.min_shift_px:g} px): "
+          + " ".join(f"{v:.2f}" for v in ob.shifts))
+    print("sigma      1-sigma per px of noise: " + ", ".join(
+        f"{XI_NAMES[i].split(' (')[0]} {ob.sigma[i]:.3g} {'cm' if i < 3 else 'deg'}"
+        for i in range(6)))
+    for d in ob.unobservable:
+        print(f"weak       {d}")
+    print(f"loss       {refine.loss}" + (f" + {refine.edge:g} x road edge" if refine.edge
+                                         else "") +
+          f": {res.initial_loss:.2f} px -> {res.final_loss:.2f} px in {res.iterations} "
+          f"iterations, {res.seconds:.1f} s")
+    if res.weak_steps.size:
+        print("moved      along the weak directions: " + " ".join(
+            f"{v:+.2f}" for v in res.weak_steps) + " steps (bound: "
+            + ("none" if refine.weak_max is None else f"{refine.weak_max:g}") + ")")
+    if has_truth(seq):
+        for label, T in (("start", T0), ("refined", res.T)):
             ax = axis_errors(T, c.T_cam_lidar)
-            print(f"{name:<10} rotation error {rot:.3f} deg, translation error {trans:.2f} cm "
-                  "(synthetic: true extrinsics known)")
-            print(f"{'':<10} per axis: pitch {ax[0]:.3f} yaw {ax[1]:.3f} roll {ax[2]:.3f} deg; "
-                  f"x {ax[3]:.2f} y {ax[4]:.2f} z {ax[5]:.2f} cm")
+            print(f"{label:<10} error per axis (synthetic: true extrinsics known): pitch "
+                  f"{ax[0]:.3f} yaw {ax[1]:.3f} roll {ax[2]:.3f} deg; x {ax[3]:.2f} "
+                  f"y {ax[4]:.2f} z {ax[5]:.2f} cm")
     for f in res.flags:
         print(f"note       {f}")
     print("params     " + json.dumps({"refine": refine.to_dict(),
                                       "lidar": method.lidar.to_dict()}))
+    refusal = _refusal(res, refine)
+    if refusal:
+        print(f"refused    {refusal}; nothing written", file=sys.stderr)
+        return 1
     if out is not None:
         from .data.camera import Calibration
 
         Calibration(K=c.K, T_cam_lidar=res.T, width=c.width, height=c.height,
                     distortion=c.distortion, T_cam_lidar_coarse=T0,
-                    source=f"Hausdorff refinement of {seq.name} ({refine.loss}, "
-                           f"{len(samples)} obstacles); T_cam_lidar_coarse = the start").save(out)
+                    source=f"Hausdorff refinement of {name} ({refine.loss}, edge "
+                           f"{refine.edge:g}, {len(obst)} obstacles); T_cam_lidar_coarse = "
+                           "the start").save(out)
         print(f"wrote      {out}")
     return 0
+
+
+def _refusal(res, refine: RefineParams) -> str | None:
+    """Why a refinement result must not be returned (None: it may)."""
+    if not np.isfinite(res.final_loss) or res.final_loss > res.initial_loss + 1e-9:
+        return (f"the refined loss {res.final_loss:.4f} px is higher than the start's "
+                f"{res.initial_loss:.4f} px")
+    if refine.weak_max is not None and res.weak_steps.size and \
+            np.abs(res.weak_steps).max() > refine.weak_max + 1e-6:
+        return (f"it moves {np.abs(res.weak_steps).max():.2f} steps along a weak direction, "
+                f"more than weak_max = {refine.weak_max:g} allows")
+    moved = abs(float(res.T[2, 3] - res.T_init[2, 3]))
+    if res.tz_bound_m is not None and moved > res.tz_bound_m + 1e-9:
+        return (f"it moves t_z by {100 * moved:.2f} cm, more than the "
+                f"{100 * res.tz_bound_m:.2f} cm that tz_sigmas = {refine.tz_sigmas:g} allows")
+    return None
+
+
+def _number(text: str, flag: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{flag}: expected a number or 'none', got {text!r}") from None
 
 
 def _load_params_file(path: str | None) -> dict:
@@ -304,8 +389,11 @@ def _ablate_settings(args: argparse.Namespace):
     # From scratch, every row trains with the package's full recipe (TrainParams).
     train = _train_params(args, TrainParams() if args.from_scratch else d.train)
     return AblationSettings(seeds=args.seeds, configs=configs, max_frames=args.max_frames,
-                            calib_frames=args.calib_frames, base=base, train=train,
-                            method=_method_params(args))
+                            calib_frames=args.calib_frames, calibration=args.calibration,
+                            base=base, train=train, method=_method_params(args),
+                            refine=RefineParams.from_dict(
+                                _load_params_file(args.params).get("refine"),
+                                "--params refine"))
 
 
 def _cmd_ablate(args: argparse.Namespace) -> int:
@@ -525,8 +613,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_world_stats)
 
     sp = sub.add_parser("calibrate", help="refine T_cam_lidar by the Hausdorff projection loss")
-    sp.add_argument("sequence", help="a labelled sequence folder")
-    sp.add_argument("--frames", default=None, help="START:STOP or a comma list of frames")
+    sp.add_argument("sequence", nargs="+", help="a labelled sequence folder; several, or a "
+                    "split folder of them (one rig), are pooled into one refinement")
+    sp.add_argument("--frames", default=None, help="START:STOP or a comma list of frames "
+                    "(one sequence)")
+    sp.add_argument("--frames-per-sequence", type=int, default=None, help="pooled: labelled "
+                    "frames taken from each sequence, evenly spaced (default: all)")
+    sp.add_argument("--edge", type=float, default=None, help="weight of the road-edge term "
+                    f"(default {RefineParams().edge:g}; 0: the paper's loss alone)")
+    sp.add_argument("--weak-max", default=None, help="at most this many 0.1 deg / 2 cm steps "
+                    "along each weak direction, or 'none' (default "
+                    f"{RefineParams().weak_max})")
+    sp.add_argument("--prior", type=float, default=None, help="weight of the pull towards "
+                    f"the start along weak directions (default {RefineParams().prior:g})")
     sp.add_argument("--out", default=None, help="write the refined calib.json here")
     sp.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     sp.add_argument("--loss", default=None, choices=list(LOSSES),
@@ -588,9 +687,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--from-scratch", action="store_true", help="train every row from "
                     f"scratch with the package's recipe ({tp.iters} steps unless --iters) "
                     "instead of fine-tuning the seed's RGB network")
+    sp.add_argument("--calibration", default=ab.calibration,
+                    choices=["pooled", "per-sequence"], help="refine the rig's extrinsics "
+                    "once on the training split (pooled, default: the paper's protocol) or "
+                    "each sequence on its own first frames")
     sp.add_argument("--calib-frames", type=int, default=ab.calib_frames,
-                    help="labelled frames per sequence that refine its extrinsics (never "
-                    "scored in the test split)")
+                    help="labelled frames per training sequence (pooled) or per sequence "
+                    "that refine the extrinsics (per-sequence: never scored in the test "
+                    "split)")
     method_flags(sp)
     sp.set_defaults(func=_cmd_ablate)
 

@@ -336,8 +336,18 @@ class RefineParams(Params):
     max_rot_deg: float = _f(5.0, "deg", "trust region of the rotation correction")
     max_trans_m: float = _f(0.3, "m", "trust region of the translation correction")
     min_shift_px: float = _f(0.5, "px", "directions moving no point by this much per "
-                             "0.1 deg / 2 cm step are reported unobservable")
-    freeze_unobservable: bool = _f(False, "", "keep unobservable directions at T_init")
+                             "0.1 deg / 2 cm step are reported weak (unobservable)")
+    weak_max: float | None = _f(1.0, "steps", "the correction moves at most this many "
+                                "0.1 deg / 2 cm steps along each weak direction (0: kept at "
+                                "T_init; None: unbounded)")
+    tz_sigmas: float | None = _f(1.0, "sigma", "the translation along the optical axis moves "
+                                 "at most this many of its observability 1-sigma (per px of "
+                                 "noise) from T_init; None: unbounded")
+    prior: float = _f(0.0, "px", "weight of the quadratic pull towards T_init along the weak "
+                      "directions, per step squared (0: none)")
+    edge: float = _f(1.0, "", "weight of the road-edge term (0: the paper's loss alone)")
+    edge_scale: float = _f(8.0, "px", "the road-edge term's robust scale: an edge point "
+                           "farther than this from the road boundary pulls less and less")
     seed: int = _f(0, "", "seed of the minibatch order")
     radius_px: float = _f(40.0, "px", "samples: how far from an annotated obstacle a "
                           "detector point may project with T_init")
@@ -354,9 +364,15 @@ class RefineParams(Params):
                        "patience", "min_lr_factor", "eval_every", "max_rot_deg",
                        "max_trans_m", "min_shift_px")
         self._positive("batch", allow_none=True)
-        if self.centre < 0 or self.slack < 0:
-            raise ValueError(f"refine.centre, refine.slack: weights must be >= 0, got "
-                             f"{self.centre!r}, {self.slack!r}")
+        self._positive("edge_scale")
+        for name in ("centre", "slack", "edge", "prior"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"refine.{name}: a weight must be >= 0, got "
+                                 f"{getattr(self, name)!r}")
+        for name in ("weak_max", "tz_sigmas"):
+            v = getattr(self, name)
+            if v is not None and v < 0:
+                raise ValueError(f"refine.{name}: expected a number >= 0 or None, got {v!r}")
 
 
 @dataclass(frozen=True)

@@ -121,8 +121,9 @@ def test_reduced_ablation_end_to_end(tmp_path):
                          conv1d_sequences=2)
     rec = run_ablation(samples_root(), s, out=tmp_path, progress=False)
     assert set(rec["results"]) == set(CONFIGS)
-    # 2 test sequences x 6 frames, the first 2 labelled frames of each never scored
-    assert rec["test_frames_scored"] == 8
+    # 2 test sequences x 6 frames, all scored: the rig's extrinsics were refined once, on
+    # 2 frames of the training sequence (pooled), with no test label
+    assert rec["test_frames_scored"] == 12
     for name, r in rec["results"].items():
         assert len(r["runs"]) == 1
         for k in ("idr", "pdr", "miou"):
@@ -130,7 +131,14 @@ def test_reduced_ablation_end_to_end(tmp_path):
             assert np.isnan(v) or 0.0 <= v <= 1.0, (name, k, v)
         assert 0.0 <= r["ifdr"]["mean"] <= 1.0
     ext = rec["extrinsics"]
-    assert len(ext) == 4 and all(len(e["frames"]) == 2 for e in ext.values())
+    assert len(ext) == 4
+    assert {n: len(e["frames"]) for n, e in ext.items()} == {
+        "syn_train_curb": 2, "syn_val_flat": 0, "syn_test_curb": 0, "syn_test_flat": 0}
+    Ts = [np.asarray(e["T"]) for e in ext.values()]
+    assert all(np.array_equal(T, Ts[0]) for T in Ts)  # one rig, one refinement
+    pooled = ext["syn_test_curb"]["pooled"]
+    assert pooled["frames"] == 2 and pooled["sequences"] == ["syn_train_curb"]
+    assert len(pooled["axis_error_after"]) == 6
     on_disk = json.loads((tmp_path / "ablation.json").read_text())
     assert on_disk["settings"]["seeds"] == 1
     # The parameters of every stage are saved, per row: Table 6's σ 7 rows say 7.
@@ -151,6 +159,7 @@ def test_reduced_ablation_end_to_end(tmp_path):
     md = (tmp_path / "ablation.md").read_text()
     assert "## IDR with 95 % intervals over physical obstacles" in md
     assert "| rgb+cm |" in md and "Paired difference to the Image row" in md
+    assert "## Extrinsics of the rig" in md and "every test frame scored" in md
     for title, rows in TABLES.items():
         assert f"## {title}" in md
         for label, _ in rows:
@@ -178,6 +187,10 @@ def test_ablation_bad_inputs(tmp_path):
         run_ablation(samples_root(), AblationSettings(configs=("rgb", "rgb+depth")))
     with pytest.raises(ValueError, match="--seeds"):
         run_ablation(samples_root(), AblationSettings(seeds=0))
+    with pytest.raises(ValueError, match="--calibration"):
+        run_ablation(samples_root(), AblationSettings(calibration="each"))
+    with pytest.raises(ValueError, match="--calib-frames"):
+        run_ablation(samples_root(), AblationSettings(calib_frames=0))
     (tmp_path / "train").mkdir()
     with pytest.raises(FileNotFoundError, match="no sequence folders"):
         run_ablation(tmp_path, AblationSettings(seeds=1))
@@ -205,3 +218,21 @@ def test_bad_checkpoint_configurations_are_refused():
     with pytest.raises(ValueError, match=r"checkpoints: \['cm/ransac'\]"):
         run_ablation(samples_root(), AblationSettings(checkpoints=("cm/ransac",)),
                      progress=False)
+
+
+def test_pooled_calibration_needs_one_rig_and_per_sequence_skips_its_frames():
+    """Pooling refuses sequences of different rigs (naming the field); the per-sequence
+    protocol refines each on its own first frames and names them (never scored)."""
+    from smallobs_lite.ablation import refine_pooled_extrinsics, refine_split_extrinsics
+    from smallobs_lite.data import load_sequence, load_split
+
+    seqs = [load_sequence(p) for p in load_split(samples_root(), "test")]
+    other = load_sequence(seqs[1].path)
+    other.calibration = other.calibration.with_extrinsics(
+        seqs[1].calibration.T_cam_lidar)  # same K ...
+    other.calibration.T_cam_lidar_coarse = np.eye(4)  # ... another coarse calibration
+    with pytest.raises(ValueError, match="differ in T_cam_lidar_coarse: they are not one rig"):
+        refine_pooled_extrinsics([seqs[0]], [seqs[0], other], calib_frames=1,
+                                 refine=RefineParams(max_iters=10))
+    per = refine_split_extrinsics(seqs, calib_frames=2, refine=RefineParams(max_iters=10))
+    assert {n: e["frames"] for n, e in per.items()} == {s.name: s.indices[:2] for s in seqs}

@@ -112,7 +112,10 @@ def test_recovers_a_known_rotation_perturbation():
     for seed in range(3):
         T0 = perturb(T_TRUE, np.random.default_rng(10 + seed), 2.0, 10.0, min_deg=1.0,
                      min_cm=3.0)
-        res = refine_extrinsics(samples, CAM, T0, loss="hard", max_iters=800, seed=seed)
+        # The paper's loss, unbounded: at this half-size camera the default bounds on weak
+        # directions (tests/test_road_edges.py) would hold roll where it started.
+        res = refine_extrinsics(samples, CAM, T0, loss="hard", max_iters=800, seed=seed,
+                                weak_max=None, tz_sigmas=None)
         assert res.final_loss <= res.initial_loss / 5
         before.append(extrinsic_error(T0, T_TRUE))
         after.append(extrinsic_error(res.T, T_TRUE))
@@ -183,13 +186,15 @@ def test_observability_names_roll_when_obstacles_are_all_ahead():
 def test_freezing_keeps_an_unobservable_roll_where_it_started():
     narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.02)
     T0 = _roll(T_TRUE, 1.0)
-    res = refine_extrinsics(narrow, CAM, T0, max_iters=200, freeze_unobservable=True)
+    res = refine_extrinsics(narrow, CAM, T0, max_iters=200, weak_max=0)
     assert any("unobservable (kept at T_init)" in f and "roll" in f for f in res.flags)
     E = res.T @ np.linalg.inv(T_TRUE)
     roll = np.degrees(Rotation.from_matrix(E[:3, :3]).as_rotvec())[2]
     assert abs(roll - 1.0) < 0.05, roll
-    free = refine_extrinsics(narrow, CAM, T0, max_iters=200)
+    free = refine_extrinsics(narrow, CAM, T0, max_iters=200, weak_max=None)
     assert any("unobservable (left free)" in f for f in free.flags)
+    bounded = refine_extrinsics(narrow, CAM, T0, max_iters=200)  # weak_max = 1 step
+    assert any("unobservable (within 1 steps of T_init)" in f for f in bounded.flags)
 
 
 def test_a_single_point_leaves_four_directions_unobservable():
@@ -200,7 +205,7 @@ def test_a_single_point_leaves_four_directions_unobservable():
     assert np.allclose(ob.shifts[2:], 0.0, atol=1e-9)
     for freeze in (False, True):
         res = refine_extrinsics([one], CAM, perturb(T_TRUE, np.random.default_rng(0)),
-                                max_iters=40, freeze_unobservable=freeze)
+                                max_iters=40, weak_max=0 if freeze else None)
         assert np.isfinite(res.T).all() and res.final_loss <= res.initial_loss
         assert sum("unobservable" in f for f in res.flags) >= 4
 
@@ -212,7 +217,7 @@ def test_segment_centres_are_zero_at_the_true_extrinsics():
 
     seq = sample_sequence("test", 0)
     c = seq.calibration
-    samples = make_samples(seq, select="truth", T_init=c.T_cam_lidar)
+    samples = make_samples(seq, select="truth", T_init=c.T_cam_lidar, edge=0.0)
     packed = PackedSamples(samples, c.width, c.height)
     assert packed.n_segments >= 10
     Kt = torch.tensor(c.K)

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from smallobs_lite.cli import main
@@ -45,13 +46,48 @@ def test_calibrate_cli(tmp_path, capsys):
     assert main(["calibrate", str(seq_dir), "--frames", "0:12", "--select", "truth",
                  "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "rotation error" in text and "px ->" in text and out.is_file()
+    assert "refined    error per axis" in text and "px ->" in text and out.is_file()
+    assert "sigma      1-sigma per px of noise" in text and "observe" in text
     refined = Calibration.load(out)
     original = Calibration.load(seq_dir / "calib.json")
     assert not (refined.T_cam_lidar == original.T_cam_lidar_coarse).all()
     assert main(["calibrate", str(seq_dir), "--out", str(out)]) == 2  # exists
     assert "--overwrite" in capsys.readouterr().err
     assert main(["calibrate", str(seq_dir), "--frames", "x:y"]) == 2
+    assert main(["calibrate", str(seq_dir), "--weak-max", "lots"]) == 2
+    assert "--weak-max: expected a number or 'none'" in capsys.readouterr().err
+
+
+def test_calibrate_pools_a_split_and_refuses_a_worse_result(tmp_path, capsys, monkeypatch):
+    """Several sequences of one rig are pooled (a split folder expands to its sequences);
+    a result with a higher loss, or a larger move along a weak direction than --weak-max,
+    is refused and nothing is written."""
+    from smallobs_lite.data.paths import samples_root
+    from smallobs_lite.extrinsics import refine as refine_mod
+
+    test_split = samples_root() / "test"
+    assert main(["calibrate", str(test_split), "--frames-per-sequence", "3", "--edge", "1",
+                 "--select", "truth"]) == 0
+    text = capsys.readouterr().out
+    assert "2 sequences pooled" in text and "road-edge points" in text
+    assert main(["calibrate", str(test_split), "--frames", "0:3"]) == 2
+    assert "--frames-per-sequence" in capsys.readouterr().err
+
+    real = refine_mod.refine_extrinsics
+    seq_dir = test_split / "syn_test_curb"
+    out = tmp_path / "refined.json"
+    for worse, message in (({"final_loss": 1e9}, "is higher than the start's"),
+                           ({"weak_steps": np.array([3.0])}, "more than weak_max = 1")):
+        def bad(*a, worse=worse, **k):
+            res = real(*a, **k)
+            for key, v in worse.items():
+                setattr(res, key, v)
+            return res
+
+        monkeypatch.setattr(refine_mod, "refine_extrinsics", bad)
+        assert main(["calibrate", str(seq_dir), "--frames", "0:4", "--select", "truth",
+                     "--weak-max", "1", "--out", str(out)]) == 1
+        assert message in capsys.readouterr().err and not out.exists()
 
 
 def test_train_and_evaluate_cli(tmp_path, capsys):

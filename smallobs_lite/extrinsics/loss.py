@@ -42,22 +42,45 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["distance_transform", "PackedSamples", "Terms"]
+__all__ = ["CROP_MARGIN", "distance_transform", "PackedSamples", "Terms", "pack",
+           "geman_mcclure"]
+
+#: How far [px] around a mask's box its distance transform is kept exact and packed: a
+#: point farther out is far from converged, and only needs a value that grows outwards.
+CROP_MARGIN = 64
 
 
-def distance_transform(mask: np.ndarray) -> np.ndarray:
+def distance_transform(mask: np.ndarray, margin: int | None = None) -> np.ndarray:
     """Euclidean distance [px] of every pixel to the nearest True pixel of ``mask``.
 
     Parameters
     ----------
     mask : (H, W) bool. Returns (H, W) float32, 0 on the mask.
+    margin : None (default): exact everywhere. A number of pixels: exact within the mask's
+        box grown by ``margin`` (every mask pixel lies in it, so the crop's transform is
+        the image's); beyond it, the value at the nearest pixel of that box plus the
+        distance to the box, the same extension :class:`PackedSamples` uses (exact
+        straight out, at most ~40 % too large diagonally). Several times faster for a
+        small mask in a large image.
     """
     from scipy.ndimage import distance_transform_edt
 
     m = np.asarray(mask, dtype=bool)
     if not m.any():
         raise ValueError("distance_transform: the mask is empty")
-    return distance_transform_edt(~m).astype(np.float32)
+    if margin is None:
+        return distance_transform_edt(~m).astype(np.float32)
+    H, W = m.shape
+    ys, xs = np.nonzero(m)
+    y0, y1 = max(ys.min() - margin, 0), min(ys.max() + margin, H - 1)
+    x0, x1 = max(xs.min() - margin, 0), min(xs.max() + margin, W - 1)
+    crop = distance_transform_edt(~m[y0:y1 + 1, x0:x1 + 1]).astype(np.float32)
+    yy, xx = np.arange(H), np.arange(W)
+    cy, cx = np.clip(yy, y0, y1), np.clip(xx, x0, x1)
+    out = crop[(cy - y0)[:, None], (cx - x0)[None, :]]
+    dy, dx = (yy - cy).astype(np.float32), (xx - cx).astype(np.float32)
+    out += np.sqrt(dy[:, None] ** 2 + dx[None, :] ** 2)
+    return out
 
 
 def _extent(mask: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
@@ -90,12 +113,13 @@ class PackedSamples:
     margin : crop margin [px] around each mask's box.
     """
 
-    def __init__(self, samples, width: int, height: int, margin: int = 64):
+    def __init__(self, samples, width: int, height: int, margin: int = CROP_MARGIN):
         import torch
 
         self.width, self.height = int(width), int(height)
         self.n = len(samples)
         pts, sid, flat, geo, rows, cols, seg_a, seg_b = [], [], [], [], [], [], [], []
+        normals = []
         off_dt = off_r = off_c = n_pts = 0
         for i, s in enumerate(samples):
             ys, xs = np.nonzero(s.mask)
@@ -116,6 +140,9 @@ class PackedSamples:
             p = np.asarray(s.points, np.float64)[:, :3]
             pts.append(p)
             sid.append(np.full(len(p), i))
+            nrm = getattr(s, "normals", None)
+            normals.append(np.full((len(p), 2), np.nan) if nrm is None else
+                           np.asarray(nrm, np.float64).reshape(len(p), 2))
             rings = getattr(s, "rings", None)
             if rings is not None and len(p):
                 az = np.arctan2(p[:, 1], p[:, 0])
@@ -130,7 +157,12 @@ class PackedSamples:
         self.points = t(np.vstack(pts) if pts else np.zeros((0, 3)))
         self.sid = t(sid.astype(np.int64))
         self.counts = t(np.bincount(sid, minlength=self.n).astype(np.float64))
-        self.dt = t(np.concatenate(flat) if flat else np.zeros(0, np.float32)).double()
+        # float32 storage (the gathered values are cast): a road-edge sample's crop spans
+        # most of the image.
+        self.dt = t(np.concatenate(flat) if flat else np.zeros(0, np.float32))
+        #: (N, 2) unit normal along which each point is measured (road-edge points), NaN
+        #: for points measured in both directions (obstacle points).
+        self.normals = np.vstack(normals) if normals else np.zeros((0, 2))
         self.rows = t(np.vstack(rows) if rows else np.zeros((0, 2)))
         self.cols = t(np.vstack(cols) if cols else np.zeros((0, 2)))
         gp = g[sid] if len(sid) else np.zeros((0, 7), np.int64)
@@ -170,8 +202,8 @@ class PackedSamples:
         iy = torch.minimum(cy.detach().floor(), hm1 - 1).long()
         fx, fy = cx - ix, cy - iy
         base = g["dt"] + iy * g["w"] + ix
-        d00, d01 = self.dt[base], self.dt[base + 1]
-        d10, d11 = self.dt[base + g["w"]], self.dt[base + g["w"] + 1]
+        d00, d01 = self.dt[base].double(), self.dt[base + 1].double()
+        d10, d11 = self.dt[base + g["w"]].double(), self.dt[base + g["w"] + 1].double()
         bil = (d00 * (1 - fx) + d01 * fx) * (1 - fy) + (d10 * (1 - fx) + d11 * fx) * fy
         out = torch.sqrt((lx - cx) ** 2 + (ly - cy) ** 2 + 1e-12) - 1e-6
         diag = float(np.hypot(self.width, self.height))
@@ -218,6 +250,21 @@ class PackedSamples:
         if weights is None:
             return per.mean()
         return (per * weights).sum() / weights.sum()
+
+
+def pack(samples, width: int, height: int):
+    """The obstacle samples and the road-edge samples (``kind == "edge"``) of a list, each
+    packed (:class:`PackedSamples`), or None where the list has none of that kind."""
+    obs = [s for s in samples if getattr(s, "kind", "obstacle") != "edge"]
+    edge = [s for s in samples if getattr(s, "kind", "obstacle") == "edge"]
+    return (PackedSamples(obs, width, height) if obs else None,
+            PackedSamples(edge, width, height) if edge else None)
+
+
+def geman_mcclure(d, scale: float):
+    """Robust cost of a distance ``d`` [px]: ``scale d^2 / (d^2 + scale^2)``, ~d^2/scale
+    near 0, saturating at ``scale`` px (an outlier costs a constant and pulls nothing)."""
+    return scale * d * d / (d * d + scale * scale)
 
 
 def _interp(table, offset, x, xmax):

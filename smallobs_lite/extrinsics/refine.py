@@ -39,12 +39,13 @@ from ..data.camera import Calibration
 from ..geometry import check_rigid, se3_inverse, so3_log, xi_to_matrix
 from ..optional import import_torch
 from ..params import LOSSES, LidarParams, RefineParams, resolve
-from .loss import PackedSamples, distance_transform
-from .observability import observability
+from .loss import CROP_MARGIN, PackedSamples, distance_transform, geman_mcclure, pack
+from .observability import Observability, observability
 
 __all__ = [
-    "LOSSES", "CalibSample", "RefineResult", "make_samples", "extrinsic_error", "axis_errors",
-    "perturb", "hausdorff_loss", "Objective", "refine_extrinsics",
+    "LOSSES", "CalibSample", "RefineResult", "make_samples", "edge_sample", "pool_samples",
+    "same_rig", "extrinsic_error",
+    "axis_errors", "perturb", "hausdorff_loss", "Objective", "refine_extrinsics",
 ]
 
 
@@ -60,6 +61,11 @@ class CalibSample:
     dt: np.ndarray  # (H, W) float32 distance [px] to the nearest mask pixel (0 inside)
     index: int = -1
     rings: np.ndarray | None = None  # (M,) ring of each point: groups points into segments
+    #: "obstacle" (the paper's samples) or "edge": road-edge points against the road
+    #: boundary (``mask``), measured along the boundary's ``normals`` (M, 2) only.
+    kind: str = "obstacle"
+    normals: np.ndarray | None = None
+    sequence: str = ""  # the sequence's name (pooled samples come from several)
 
 
 @dataclass
@@ -77,6 +83,10 @@ class RefineResult:
     seconds: float = 0.0
     converged: bool = False
     flags: list[str] = field(default_factory=list)
+    observability: Observability | None = None  # the analysis at T_init
+    xi: np.ndarray = field(default_factory=lambda: np.zeros(6))  # the returned correction
+    weak_steps: np.ndarray = field(default_factory=lambda: np.zeros(0))  # along weak dirs
+    tz_bound_m: float | None = None  # the bound on the move of t_z [m] (None: unbounded)
 
 
 def make_samples(seq, frames=None, select: str = "detector", T_init=None,
@@ -107,14 +117,21 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
     ambiguity_px : with ``pair="instance"``, a detector point is kept only when its nearest
         obstacle is this much closer [px] than the second nearest.
 
-    Frames whose mask is empty, and samples with fewer than ``min_points`` points, are left
-    out.
+    edge : when > 0, each labelled frame also gives one road-edge sample
+        (``kind="edge"``, :mod:`smallobs_lite.extrinsics.edges`): the ends of the LiDAR road
+        estimate on each ring that project into the image with ``T_init``, against the
+        label image's road boundary. From the detector's road estimate with either
+        ``select``.
+
+    Frames whose mask is empty give no obstacle sample; samples with fewer than
+    ``min_points`` points are left out.
     """
     from ..data.labels import obstacle_instances
     from ..data.truth import instance_image
     from ..geometry import project
     from ..params import MethodParams
     from ..pipeline import run_frame
+    from .edges import edge_points
 
     if select not in ("detector", "truth"):
         raise ValueError(f"select: expected 'detector' or 'truth', got {select!r}")
@@ -135,6 +152,12 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
         if fr.label is None:
             continue
         mask = fr.label >= 2
+        result = run_frame(fr, params=method) if select == "detector" or p.edge > 0 else None
+        if p.edge > 0:
+            e_pts, e_rings = edge_points(result)
+            e = edge_sample(e_pts, fr.label, calib, T_init, int(k), e_rings)
+            if e is not None:
+                out.append(e)
         if not mask.any():
             continue
         if select == "truth":
@@ -143,7 +166,7 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             lab, _, _ = frame_truth(seq, k)
             chosen = lab[:, 0] >= 2
         else:
-            chosen = run_frame(fr, params=method).obstacle_mask
+            chosen = result.obstacle_mask
         pts = np.asarray(fr.points[chosen, :3], np.float64)
         rings = np.asarray(fr.points[chosen, 4]).astype(np.int64)
         pr = project(pts, calib, T_cam_lidar=T_init)
@@ -166,11 +189,14 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
                 sel = keep & (inst_pts == i)
                 m = inst_img == i
                 if sel.sum() >= min_points and m.any():
-                    out.append(CalibSample(points=pts[sel], mask=m, dt=distance_transform(m),
+                    out.append(CalibSample(points=pts[sel], mask=m,
+                                           dt=distance_transform(m, CROP_MARGIN),
                                            index=int(k), rings=rings[sel]))
             continue
         comp, n = obstacle_instances(mask)  # the metrics' instances (4-connectivity)
-        dts = [distance_transform(comp == c) for c in range(1, n + 1)]
+        # Exact within CROP_MARGIN of each obstacle (all that is packed), and every point
+        # kept lies within radius_px < CROP_MARGIN of some obstacle.
+        dts = [distance_transform(comp == c, CROP_MARGIN) for c in range(1, n + 1)]
         if len(pts):
             d_all = np.stack([d[ij[:, 1], ij[:, 0]] for d in dts], axis=1)
             order = np.argsort(d_all, axis=1)
@@ -187,6 +213,103 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             if sel.sum() >= min_points:
                 out.append(CalibSample(points=pts[sel], mask=comp == c + 1, dt=dts[c],
                                        index=int(k), rings=rings[sel]))
+    for s in out:
+        s.sequence = seq.name
+    return out
+
+
+def edge_sample(points, label, calib, T_init, index: int = -1, rings=None,
+                margin: int = CROP_MARGIN) -> CalibSample | None:
+    """A road-edge sample: LiDAR points where the road ends (``points`` (M, 3) [m],
+    :func:`smallobs_lite.extrinsics.edges.edge_points`) against the road boundary of the
+    label image ``label`` (H, W). Points that do not project into the image with ``T_init``
+    are left out; None when none is left or the label has no road boundary.
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+    """
+    from ..geometry import project
+    from .edges import boundary_normals, road_boundary
+
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    boundary = road_boundary(label)
+    if not boundary.any() or not len(pts):
+        return None
+    pr = project(pts, calib, T_cam_lidar=T_init)
+    keep = pr.valid
+    if not keep.any():
+        return None
+    uv = pr.uv[keep]
+    # Only the boundary near the projected points is kept: the loss is robust, so what
+    # lies farther than the trust region's reach changes nothing, and a full-image crop
+    # per frame would cost 3.7 MB.
+    H, W = boundary.shape
+    x0, y0 = np.maximum(np.floor(uv.min(0)).astype(int) - margin, 0)
+    x1, y1 = np.minimum(np.ceil(uv.max(0)).astype(int) + margin, [W - 1, H - 1])
+    near = np.zeros_like(boundary)
+    near[y0:y1 + 1, x0:x1 + 1] = boundary[y0:y1 + 1, x0:x1 + 1]
+    if not near.any():
+        return None
+    return CalibSample(points=pts[keep], mask=near, dt=distance_transform(near, margin),
+                       index=index, rings=None if rings is None else np.asarray(rings)[keep],
+                       kind="edge", normals=boundary_normals(label, boundary, uv,
+                                                             margin=margin))
+
+
+def same_rig(calibs, what: str = "sequences", names=None) -> None:
+    """Raise ``ValueError`` unless the calibrations describe one rig: the same camera
+    matrix, image size and coarse extrinsics (what a pooled refinement starts from).
+    ``names``: what to call each calibration in the message (default: its source)."""
+    calibs = list(calibs)
+    if not calibs:
+        raise ValueError(f"{what}: nothing to pool")
+    names = [c.source for c in calibs] if names is None else list(names)
+    c0 = calibs[0]
+    for c, name in zip(calibs[1:], names[1:], strict=True):
+        for field_name, a, b in (("K", c0.K, c.K), ("image size", (c0.width, c0.height),
+                                                    (c.width, c.height)),
+                                 ("T_cam_lidar_coarse", c0.T_cam_lidar_coarse,
+                                  c.T_cam_lidar_coarse)):
+            if (a is None) != (b is None) or (a is not None and not np.allclose(
+                    np.asarray(a, np.float64), np.asarray(b, np.float64), atol=1e-9)):
+                raise ValueError(f"{what}: {names[0]!r} and {name!r} differ in "
+                                 f"{field_name}: they are not one rig, so one refinement "
+                                 "cannot serve both (refine each sequence on its own)")
+
+
+def pool_samples(sequences, frames_per_sequence: int | None = None, select: str = "detector",
+                 T_init=None, params: RefineParams | None = None,
+                 lidar: LidarParams | None = None, **overrides) -> list[CalibSample]:
+    """Samples of several sequences recorded with one rig, for one refinement: the
+    paper's protocol (the extrinsics refined once, on the training split's frames).
+
+    Parameters
+    ----------
+    sequences : Sequences with labels, all with the same camera and coarse extrinsics
+        (checked: :func:`same_rig`).
+    frames_per_sequence : labelled frames taken from each sequence, evenly spaced over it
+        (None: all). Memory grows with the frames: a road-edge sample keeps a crop of
+        most of the image (about 2 MB).
+    select, T_init, params, lidar, **overrides : as :func:`make_samples`.
+
+    Each sample's ``sequence`` names where it came from.
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+    """
+    if frames_per_sequence is not None and (isinstance(frames_per_sequence, bool) or not
+                                            isinstance(frames_per_sequence, int) or
+                                            frames_per_sequence < 1):
+        raise ValueError(f"frames_per_sequence: expected a positive integer or None, got "
+                         f"{frames_per_sequence!r}")
+    seqs = list(sequences)
+    same_rig([s.calibration for s in seqs], names=[str(s.path) for s in seqs])
+    out = []
+    for seq in seqs:
+        labelled = [k for k in seq.indices if seq.has_label(k)]
+        if frames_per_sequence is not None and len(labelled) > frames_per_sequence:
+            pick = np.linspace(0, len(labelled) - 1, frames_per_sequence).round().astype(int)
+            labelled = [labelled[i] for i in pick]
+        out += make_samples(seq, frames=labelled, select=select, T_init=T_init,
+                            params=params, lidar=lidar, **overrides)
     return out
 
 
@@ -268,7 +391,7 @@ def hausdorff_loss(samples, calib: Calibration, T, kind: str = "hard",
         raise ValueError(f"loss: expected one of {LOSSES}, got {kind!r}")
     K, width, height = _camera(calib)
     packed = samples if isinstance(samples, PackedSamples) else \
-        PackedSamples(samples, width, height)
+        PackedSamples([s for s in samples if s.kind != "edge"], width, height)
     Tt, as_float = _as_T(T)
     Kt = import_torch().as_tensor(np.asarray(K, dtype=np.float64))
     loss = packed.reduce(packed.terms(Kt, Tt, extras=False).hausdorff, kind, beta)
@@ -278,12 +401,14 @@ def hausdorff_loss(samples, calib: Calibration, T, kind: str = "hard",
 @dataclass(frozen=True)
 class Objective:
     """What the refinement minimises [px]:
-    ``hausdorff(kind) + centre * mean huber(centre offsets) + slack * softmin(-slack)``.
+    ``hausdorff(kind) + centre * mean huber(centre offsets) + slack * softmin(-slack)
+    + edge * mean geman_mcclure(edge distances, edge_scale)``.
 
-    ``centre=0, slack=0`` is the paper's loss alone. ``huber`` [px]: where the centre term
-    turns from quadratic to linear (an occluded or truncated segment is an outlier).
-    ``slack_beta`` [1/px]: sharpness of the soft minimum of the vertical slacks (large:
-    the smallest slack only; small: their mean).
+    ``centre=0, slack=0, edge=0`` is the paper's loss alone. ``huber`` [px]: where the
+    centre term turns from quadratic to linear (an occluded or truncated segment is an
+    outlier). ``slack_beta`` [1/px]: sharpness of the soft minimum of the vertical slacks
+    (large: the smallest slack only; small: their mean). ``edge_scale`` [px]: where the
+    road-edge term saturates (:mod:`smallobs_lite.extrinsics.edges`).
     """
 
     kind: str = RefineParams.loss
@@ -292,8 +417,26 @@ class Objective:
     slack: float = RefineParams.slack
     huber: float = RefineParams.huber
     slack_beta: float = RefineParams.slack_beta
+    edge: float = RefineParams.edge
+    edge_scale: float = RefineParams.edge_scale
 
-    def __call__(self, packed: PackedSamples, K, T, weights=None):
+    @classmethod
+    def from_params(cls, p: RefineParams) -> Objective:
+        return cls(kind=p.loss, beta=p.beta, centre=p.centre, slack=p.slack, huber=p.huber,
+                   slack_beta=p.slack_beta, edge=p.edge, edge_scale=p.edge_scale)
+
+    def __call__(self, packed: PackedSamples | None, K, T, weights=None,
+                 edges: PackedSamples | None = None):
+        torch = import_torch()
+        total = torch.zeros((), dtype=torch.float64)
+        if packed is not None:
+            total = total + self._obstacles(packed, K, T, weights)
+        if self.edge and edges is not None:
+            d = edges.terms(K, T, extras=False).hausdorff
+            total = total + self.edge * geman_mcclure(d, self.edge_scale).mean()
+        return total
+
+    def _obstacles(self, packed, K, T, weights):
         torch = import_torch()
         t = packed.terms(K, T, extras=bool(self.centre or self.slack))
         total = packed.reduce(t.hausdorff, self.kind, self.beta, weights)
@@ -350,33 +493,50 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         rotation error.
     max_rot_deg, max_trans_m : trust region of the correction (a coarse calibration is
         off by a few degrees and centimetres at most); steps are projected back into it.
+    edge, edge_scale : weight and robust scale [px] of the road-edge term; its samples
+        (``kind="edge"``) come from :func:`make_samples` with ``edge > 0``. Edge samples
+        given with ``edge = 0`` are ignored (and flagged).
     min_shift_px : directions of the correction along which a step of 0.1 deg / 2 cm moves
-        no point by this many pixels (:func:`observability` at ``T_init``) are named in
-        ``flags``: the points cannot fix them to that tolerance (obstacles on the road
-        ahead leave roll about the optical axis and translation along it nearly free).
-    freeze_unobservable : keep those directions at ``T_init`` instead of letting the loss
-        move them. Off by default: on the course data, freezing left a larger reprojection
-        error on *other* frames than letting them move (chapter 05).
-    objective : an :class:`Objective` overriding ``loss``, ``beta``, ``centre``, ``slack``.
+        no point by this many pixels (:func:`observability` at ``T_init``, edge points
+        measured along the road boundary's normal) are *weak*: the points cannot fix them
+        to that tolerance (obstacles on the road ahead leave roll about the optical axis
+        and translation along it nearly free). They are named in ``flags``.
+    weak_max : the correction is projected, every step, so that it moves at most this many
+        tolerance steps along each weak direction (0: weak directions stay at ``T_init``;
+        None: unbounded, the loss alone decides).
+    prior : weight [px per step squared] of a quadratic pull towards ``T_init`` along the
+        weak directions: a prior that the start is right where the data cannot tell.
+    tz_sigmas : the camera-frame translation along the optical axis (t_z) moves at most
+        this many of its observability 1-sigma (per px of noise, ``observability.sigma``)
+        from ``T_init``, so that it never ends farther from the truth than the start by
+        more than that. A shift along the optical axis scales the image about the
+        principal point by ``t_z / Z``: every point moves by a fraction of a pixel, and
+        systematic errors of a pixel (rasterised masks, road ends) pull t_z by
+        centimetres (chapter 05). None: unbounded.
+    objective : an :class:`Objective` overriding ``loss``, ``beta``, ``centre``, ``slack``,
+        ``edge``, ``edge_scale``.
 
     Returns
     -------
     RefineResult; its ``T`` never has a higher objective than ``T_init`` (``initial_loss``
-    and ``final_loss`` are that objective). ``flags`` lists skipped samples and
-    unobservable directions (e.g. collinear points: translation along their line cannot be
-    recovered).
+    and ``final_loss`` are that objective, prior included: 0 at ``T_init``) and never
+    moves along a weak direction by more than ``weak_max`` steps (``weak_steps``).
+    ``flags`` lists skipped samples and weak directions (e.g. collinear points:
+    translation along their line cannot be recovered); ``observability`` is the analysis
+    at ``T_init``.
     """
     torch = import_torch()
     p = resolve(RefineParams, params, overrides)
-    obj = objective or Objective(kind=p.loss, beta=p.beta, centre=p.centre, slack=p.slack,
-                                 huber=p.huber, slack_beta=p.slack_beta)
+    obj = objective or Objective.from_params(p)
     batch, seed, schedule = p.batch, p.seed, p.schedule
     lr_rot, lr_trans, max_iters, eval_every = p.lr_rot, p.lr_trans, p.max_iters, p.eval_every
-    min_shift_px, freeze_unobservable = p.min_shift_px, p.freeze_unobservable
     K, width, height = _camera(calib)
     T_init = calib.T_cam_lidar if T_init is None else T_init
     T0 = check_rigid(T_init, "T_init", tol=1e-4)
     good, flags = _check_samples(list(samples))
+    if not obj.edge and any(s.kind == "edge" for s in good):
+        flags.append("road-edge samples ignored: the edge weight is 0")
+        good = [s for s in good if s.kind != "edge"]
     if not good:
         raise ValueError("refine_extrinsics: no usable frame (every frame had no points or "
                          "an empty mask)")
@@ -390,16 +550,22 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
     t_start = time.perf_counter()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    packed = PackedSamples(good, width, height)
-    ob = observability(packed, calib, T0, min_shift_px=min_shift_px)
-    how = "kept at T_init" if freeze_unobservable else "left free"
+    packed, edges = pack(good, width, height)
+    ob = observability(packed, calib, T0, min_shift_px=p.min_shift_px, edges=edges)
+    how = "left free" if p.weak_max is None else \
+        "kept at T_init" if p.weak_max == 0 else f"within {p.weak_max:g} steps of T_init"
     flags += [f"unobservable ({how}): {d}" for d in ob.unobservable]
-    if freeze_unobservable:  # projectors onto the observable directions, scaled units
-        ob_rot = observability(packed, calib, T0, min_shift_px=min_shift_px,
-                               coords=range(3, 6))
-        scale = torch.as_tensor(ob.scale)
-        P_all = torch.as_tensor(ob.basis @ ob.basis.T)
-        P_rot = torch.as_tensor(ob_rot.basis @ ob_rot.basis.T)
+    # The weak directions of the rotation alone (the rotation-first phase) and of all six.
+    ob_rot = observability(packed, calib, T0, min_shift_px=p.min_shift_px, edges=edges,
+                           coords=range(3, 6))
+    scale = torch.as_tensor(ob.scale)
+    weak_all, weak_rot = torch.as_tensor(ob.weak), torch.as_tensor(ob_rot.weak)
+    tz_bound = None if p.tz_sigmas is None else p.tz_sigmas * min(ob.sigma[2], 1e4) / 100.0
+    t0 = torch.as_tensor(T0[:3, 3])
+    if tz_bound is not None:
+        flags.append(f"t_z (along the optical axis) kept within {100 * tz_bound:.2f} cm of "
+                     f"T_init ({p.tz_sigmas:g} x its 1-sigma of {ob.sigma[2]:.2f} cm per px)")
+    from ..geometry import so3_exp_torch
     Kt = torch.as_tensor(K)
     T0t = torch.as_tensor(T0)
     nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -408,23 +574,27 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
                             {"params": [nu], "lr": lr_trans}])
     from ..geometry import xi_to_matrix_torch
 
-    def current_T():
-        return xi_to_matrix_torch(torch.cat([nu, omega])) @ T0t
+    def objective_at(xi, weights=None):
+        val = obj(packed, Kt, xi_to_matrix_torch(xi) @ T0t, weights, edges)
+        if p.prior and weak_all.shape[1]:
+            val = val + p.prior * ((weak_all.T @ (xi / scale)) ** 2).sum()
+        return val
 
-    def full_loss(T_np):
+    def full_loss(xi):
         with torch.no_grad():
-            return float(obj(packed, Kt, torch.as_tensor(T_np)))
+            return float(objective_at(torch.as_tensor(xi)))
 
-    init_loss = full_loss(T0)
+    init_loss = full_loss(np.zeros(6))
     res = RefineResult(T=T0.copy(), T_init=T0.copy(), initial_loss=init_loss,
-                       final_loss=init_loss, flags=flags)
-    best_loss, best_T = init_loss, T0.copy()
+                       final_loss=init_loss, flags=flags, observability=ob,
+                       tz_bound_m=tz_bound,
+                       weak_steps=np.zeros(ob.weak.shape[1]))
+    best_loss, best_xi = init_loss, np.zeros(6)
     since_best = 0
     order: list[int] = []
     switch = max_iters // 2 if schedule == "rotation-first" else 0
     max_rot, max_trans_m, patience = np.radians(p.max_rot_deg), p.max_trans_m, p.patience
-    min_lr_factor = p.min_lr_factor
-    n = len(good)
+    n = packed.n if packed is not None else 0
     for it in range(1, max_iters + 1):
         opt.param_groups[1]["lr"] = 0.0 if it <= switch else opt.param_groups[1].get(
             "lr_on", lr_trans)
@@ -434,32 +604,39 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
                 order = list(rng.permutation(n))
             weights = torch.zeros(n, dtype=torch.float64)
             weights[[order.pop() for _ in range(batch)]] = 1.0
-        batch_loss = obj(packed, Kt, current_T(), weights)
+        batch_loss = objective_at(torch.cat([nu, omega]), weights)
         opt.zero_grad()
         batch_loss.backward()
         if not (torch.isfinite(nu.grad).all() and torch.isfinite(omega.grad).all()):
             flags.append(f"iteration {it}: non-finite gradient, stopped")
             break
         opt.step()
-        with torch.no_grad():  # project back into the trust region
-            if freeze_unobservable:  # and onto the observable directions
-                Pm = P_rot if it <= switch else P_all
-                xi = Pm @ (torch.cat([nu, omega]) / scale) * scale
-                nu.copy_(xi[:3])
-                omega.copy_(xi[3:])
+        with torch.no_grad():  # project back into the trust region and the weak bounds
+            if p.weak_max is not None:
+                Vw = weak_rot if it <= switch else weak_all
+                a = torch.cat([nu, omega]) / scale
+                c = Vw.T @ a
+                a = a - Vw @ (c - c.clamp(-p.weak_max, p.weak_max))
+                if it <= switch:  # the rotation phase moves the rotation only
+                    a[:3] = 0.0
+                nu.copy_(a[:3] * scale[:3])
+                omega.copy_(a[3:] * scale[3:])
             n_w, n_t = float(omega.norm()), float(nu.norm())
             if n_w > max_rot:
                 omega.mul_(max_rot / n_w)
             if n_t > max_trans_m:
                 nu.mul_(max_trans_m / n_t)
+            if tz_bound is not None:  # T = [R | nu] T0: t_z moves by (R t0 - t0)_z + nu_z
+                dz = float((so3_exp_torch(omega) @ t0)[2] - t0[2])
+                nu[2].clamp_(-tz_bound - dz, tz_bound - dz)
         res.history.append(float(batch_loss.detach()))
-        res.params.append(torch.cat([nu, omega]).detach().numpy().copy())
+        xi_now = torch.cat([nu, omega]).detach().numpy().copy()
+        res.params.append(xi_now)
         if it % eval_every == 0 or it == max_iters:
-            T_np = current_T().detach().numpy()
-            fl = full_loss(T_np)
+            fl = full_loss(xi_now)
             res.full_history.append((it, fl))
             if fl < best_loss - 1e-6:
-                best_loss, best_T, since_best = fl, T_np.copy(), 0
+                best_loss, best_xi, since_best = fl, xi_now, 0
             else:
                 since_best += eval_every
             if since_best >= patience:
@@ -467,7 +644,7 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
                 g1 = opt.param_groups[1]
                 g1["lr_on"] = g1.get("lr_on", lr_trans) * 0.5
                 since_best = 0
-                if opt.param_groups[0]["lr"] < lr_rot * min_lr_factor:
+                if opt.param_groups[0]["lr"] < lr_rot * p.min_lr_factor:
                     if it <= switch:  # rotation phase done: start the joint phase
                         switch = it
                         opt.param_groups[0]["lr"] = lr_rot * 0.25
@@ -475,7 +652,9 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
                     res.converged = True
                     break
     res.iterations = len(res.history)
-    res.T = best_T
+    res.T = xi_to_matrix(best_xi) @ T0
+    res.xi = best_xi
+    res.weak_steps = ob.weak_steps(best_xi)
     res.final_loss = best_loss
     res.seconds = time.perf_counter() - t_start
     if best_loss >= init_loss:

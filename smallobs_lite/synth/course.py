@@ -15,12 +15,29 @@ __all__ = ["course_data"]
 def course_data(preset: str = "course", seed: int = 0, progress: bool = True) -> Path:
     """The root of the generated course data set, generating it on first use.
 
-    A complete earlier generation (its MANIFEST.sha256 present) is reused as is.
+    A complete earlier generation (its MANIFEST.sha256 present) by the same generator
+    version is reused as is; one by another version is replaced (its worlds differ).
     """
-    from .generate import generate
+    from .generate import GENERATOR_VERSION, generate
 
     root = cache_root() / f"{preset}-seed{seed}"
     if (root / "MANIFEST.sha256").is_file():
-        return root
+        found = _generator_version(root)
+        if found == GENERATOR_VERSION:
+            return root
+        print(f"{root}: made by generator version {found}, this is version "
+              f"{GENERATOR_VERSION}: generating it again")
     generate(root, preset=preset, seed=seed, overwrite=True, progress=progress)
     return root
+
+
+def _generator_version(root: Path) -> str | None:
+    """The generator version recorded in a generated set's first scene.json (None: none)."""
+    import json
+
+    for scene in sorted(root.glob("*/*/ground_truth/scene.json")):
+        try:
+            return str(json.loads(scene.read_text()).get("generator_version"))
+        except (OSError, ValueError):
+            return None
+    return None

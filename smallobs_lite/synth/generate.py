@@ -48,7 +48,7 @@ from .world import OBSTACLE_KINDS, build_world
 __all__ = ["SequenceSpec", "PRESETS", "generate", "generate_sequence", "write_manifest",
            "verify_manifest", "GENERATOR_VERSION", "lidar_only_scans"]
 
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 FRAME_DT = 0.1  # [s], one VLP-16 turn at 10 Hz
 
 
@@ -64,9 +64,17 @@ class SequenceSpec:
     image_ext: str = ".png"
     rig: str = COURSE_RIG  # a key of smallobs_lite.synth.rig.RIGS
     label_stride: int = 1  # labels/ holds every label_stride-th frame (from frame 0)
+    #: Sequences of one preset and seed with the same vehicle share its camera, its true
+    #: T_cam_lidar and its coarse calibration, as the recordings of one car do (the paper
+    #: refines the extrinsics once, on training frames). None: a camera of its own.
+    vehicle: str | None = "car"
 
     def __post_init__(self):
         _check_rig(self.rig, f"{self.name}: rig")
+        if self.vehicle is not None and (not isinstance(self.vehicle, str) or
+                                         not self.vehicle):
+            raise ValueError(f"{self.name}: vehicle must be a non-empty name or None, got "
+                             f"{self.vehicle!r}")
         if isinstance(self.label_stride, bool) or not isinstance(self.label_stride, int) \
                 or self.label_stride < 1:
             raise ValueError(f"{self.name}: label_stride must be a positive integer, got "
@@ -168,11 +176,17 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
     s, lateral, speed = _trajectory(rng, n, s_start)
     world = build_world(rng, length=float(s[-1]) + 75.0, curbs=spec.curbs, curvy=spec.curvy,
                         ego_s_range=(float(s[0]), float(s[-1])), ego_lateral=float(lateral[0]))
-    K, T_cam_lidar, T_coarse = _camera(rng)
+    if spec.vehicle is None:
+        K, T_cam_lidar, T_coarse = _camera(rng)
+    else:
+        vkey = int.from_bytes(hashlib.sha256(f"vehicle:{spec.vehicle}".encode()).digest()[:4],
+                              "little")
+        K, T_cam_lidar, T_coarse = _camera(np.random.default_rng([seed, vkey]))
     calib = Calibration(K=K, T_cam_lidar=T_cam_lidar, width=1280, height=720,
                         T_cam_lidar_coarse=T_coarse,
-                        source=f"smallobs_lite synthetic world (preset {preset}, seed {seed}): "
-                               "T_cam_lidar is exact; T_cam_lidar_coarse is perturbed")
+                        source=f"smallobs_lite synthetic world (preset {preset}, seed {seed}, "
+                               f"vehicle {spec.vehicle or spec.name}): T_cam_lidar is exact; "
+                               "T_cam_lidar_coarse is perturbed")
     T_lidar_cam = se3_inverse(T_cam_lidar)
     mount, tilt = _mount(rng, spec.rig)
     frame_rng = np.random.default_rng([seed, key, 1])
@@ -223,7 +237,7 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
             "sequence": spec.name, "split": spec.split, "frames": n, "frame_dt_s": FRAME_DT,
             "curbs": spec.curbs, "curb_height_m": round(world.curb_height, 4),
             "curvy": spec.curvy, "road_width_m": round(world.route.width, 4),
-            "rig": spec.rig, "lidar_height_m": round(float(mount), 4),
+            "rig": spec.rig, "vehicle": spec.vehicle, "lidar_height_m": round(float(mount), 4),
             "lidar_tilt_deg": round(float(-np.degrees(tilt)), 4),
             "label_stride": spec.label_stride,
             "lighting": {"ambient": round(world.ambient, 4), "direct": round(world.direct, 4),

@@ -1,123 +1,164 @@
 """Recovery accuracy of the Hausdorff extrinsics refinement on synthetic data (true T known).
 
 For each sequence: start from its coarse extrinsics and from N random perturbations of the
-true ones (up to 2 deg and 10 cm), refine on its first F frames, and report
+true ones (up to 2 deg and 10 cm), refine on its first F frames, and report per variant
+(the paper's loss alone, and with the road-edge term, :mod:`smallobs_lite.extrinsics.edges`)
 
-* rotation [deg] and translation [cm] errors before and after (median, 90th percentile),
-* the same per axis of the camera frame (pitch, yaw, roll; x, y, z), because the axes are
-  not equally observable from obstacles on the road (``calibration.observability``),
-* the reprojection error [px] of the *other* frames' obstacle points (median over points,
-  then median over runs; "nan" when a sequence has no other frames): what a confidence
-  map built with the refined T suffers,
-* the refinement time.
+* the error per axis of the camera frame (pitch, yaw, roll [deg]; x, y, z [cm]): median
+  and 90th percentile over runs, before and after, because the axes are not equally
+  observable (:func:`smallobs_lite.extrinsics.observability.observability`);
+* how often t_z ends worse than its start by more than its observability 1-sigma;
+* the reprojection error [px] of the obstacle points of the *other* frames of the
+  sequence (synthetic per-point labels, at 1280x720): median and 90th percentile over all
+  those points of all runs — what a confidence map built with the refined T suffers;
+* the time of one refinement: sample making + optimisation (median), and the first one in
+  a fresh process.
 
-Points come from the breakpoint detector (the paper's selection) and, as an upper bound,
-from the synthetic per-point labels.
+Points come from the breakpoint detector (the paper's selection); ``--select truth`` uses
+the synthetic per-point labels instead (an upper bound).
 
     python tests/bench/calibration_accuracy.py [--root DATA] [--trials 20] [--frames 20]
 
-Default data: the committed samples (all splits). Pass --root to a generated course set
-(``smallobs_lite.synth.course_data()``) for longer sequences.
+Default data: the course set (``smallobs_lite.synth.course_data()``, training split).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
 import time
+import warnings
 
 import numpy as np
 
-from smallobs_lite.data import SPLITS, load_sequence, load_split
-from smallobs_lite.data.paths import samples_root
-from smallobs_lite.extrinsics.observability import observability
+from smallobs_lite.data import load_sequence, load_split
 from smallobs_lite.extrinsics.refine import (
     axis_errors,
-    extrinsic_error,
     make_samples,
     perturb,
     refine_extrinsics,
 )
 from smallobs_lite.geometry import project
+from smallobs_lite.params import RefineParams
+
+AXES = ("pitch", "yaw", "roll", "x cm", "y cm", "z cm")
+
+FRESH = """
+import time, warnings, sys
+warnings.simplefilter("ignore")
+t0 = time.perf_counter()
+from smallobs_lite.data import load_sequence
+from smallobs_lite.extrinsics.refine import make_samples, refine_extrinsics
+seq = load_sequence(sys.argv[1]); c = seq.calibration
+s = make_samples(seq, frames=seq.indices[:int(sys.argv[2])], T_init=c.T_cam_lidar_coarse)
+refine_extrinsics(s, c, c.T_cam_lidar_coarse)
+print(time.perf_counter() - t0)
+"""
 
 
-def _nanmedian(values) -> float:
-    v = np.asarray(values, np.float64)
-    return float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else float("nan")
+def _variants(text: str) -> dict[str, RefineParams]:
+    """``name:field=value,field=value;name2:...`` -> RefineParams per variant."""
+    out = {}
+    for part in text.split(";"):
+        name, _, kv = part.partition(":")
+        changes = {}
+        for item in filter(None, kv.split(",")):
+            k, _, v = item.partition("=")
+            changes[k] = None if v == "none" else type(getattr(RefineParams(), k) or 0.0)(v)
+        out[name] = RefineParams().replace(**changes)
+    return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--root", default=None, help="dataset root (default: data_samples)")
+    ap.add_argument("--root", default=None, help="dataset root (default: the course data)")
+    ap.add_argument("--split", default="train")
     ap.add_argument("--trials", type=int, default=20, help="random starts per sequence")
     ap.add_argument("--frames", type=int, default=20, help="frames per sequence (first N)")
-    ap.add_argument("--loss", default="smooth", choices=["hard", "smooth", "mean"])
     ap.add_argument("--sequences", type=int, default=4, help="sequences at most")
-    ap.add_argument("--centre", type=float, default=0.0, help="weight of the centre term")
-    ap.add_argument("--slack", type=float, default=0.0, help="weight of the slack term")
-    ap.add_argument("--freeze", action="store_true", help="freeze unobservable directions")
-    ap.add_argument("--select", default="detector,truth", help="point selections to run")
+    ap.add_argument("--select", default="detector", choices=["detector", "truth"])
+    ap.add_argument("--variants", default="paper:edge=0;road edges:",
+                    help="name:field=value,...;... RefineParams per variant (default: the "
+                    "paper's loss, and the package's defaults with the road-edge term)")
+    ap.add_argument("--json", default=None, help="also write the raw results here")
     args = ap.parse_args()
-    root = args.root or samples_root()
-    paths = [p for s in SPLITS for p in load_split(root, s)][: args.sequences]
-    sels = args.select.split(",")
-    rows = {s: {"before": [], "after": [], "ax_b": [], "ax_a": [], "rep_b": [], "rep_a": [],
-                "seconds": []} for s in sels}
-    weak = []
+    warnings.simplefilter("ignore")
+    if args.root is None:
+        from smallobs_lite.synth import course_data
+
+        args.root = str(course_data())
+    variants = _variants(args.variants)
+    paths = load_split(args.root, args.split)[: args.sequences]
+    rows = {v: {"before": [], "after": [], "sigma_z": [], "rep_b": [], "rep_a": [],
+                "samples_s": [], "refine_s": []} for v in variants}
     for path in paths:
         seq = load_sequence(path)
         c = seq.calibration
         frames = seq.indices[: args.frames]
-        held = seq.indices[args.frames:]  # empty when the sequence is that short
+        held = seq.indices[args.frames:]
         held_pts = [s.points for s in make_samples(seq, frames=held, select="truth",
-                                                   T_init=c.T_cam_lidar)] if held else []
+                                                   T_init=c.T_cam_lidar, edge=0.0)]
         HP = np.vstack(held_pts) if held_pts else np.zeros((0, 3))
         uv_true = project(HP, c).uv
-        ob = observability(make_samples(seq, frames=frames, select="truth",
-                                        T_init=c.T_cam_lidar), c, c.T_cam_lidar)
-        weak.append((seq.name, ob.shifts))
         rng = np.random.default_rng(0)
         starts = [c.T_cam_lidar_coarse] + [perturb(c.T_cam_lidar, rng) for _ in
                                            range(args.trials)]
-        for sel in sels:
-            r = rows[sel]
-            for T0 in starts:
-                samples = make_samples(seq, frames=frames, select=sel, T_init=T0)
-                if not samples:
-                    continue
-                t0 = time.perf_counter()
-                res = refine_extrinsics(samples, c, T0, loss=args.loss, centre=args.centre,
-                                        slack=args.slack, freeze_unobservable=args.freeze)
-                r["seconds"].append(time.perf_counter() - t0)
-                for when, T in (("b", T0), ("a", res.T)):
-                    r["before" if when == "b" else "after"].append(
-                        extrinsic_error(T, c.T_cam_lidar))
-                    r["ax_" + when].append(axis_errors(T, c.T_cam_lidar))
-                    rep = np.linalg.norm(project(HP, c, T_cam_lidar=T).uv - uv_true, axis=1)
-                    r["rep_" + when].append(np.median(rep) if len(rep) else np.nan)
+        for T0 in starts:
+            t0 = time.perf_counter()
+            # One set of samples for every variant: a variant with edge = 0 ignores the
+            # road-edge samples.
+            samples = make_samples(seq, frames=frames, select=args.select, T_init=T0,
+                                   edge=1.0)
+            t_samples = time.perf_counter() - t0
+            for name, p in variants.items():
+                r = rows[name]
+                res = refine_extrinsics(samples, c, T0, p)
+                r["samples_s"].append(t_samples)
+                r["refine_s"].append(res.seconds)
+                r["before"].append(axis_errors(T0, c.T_cam_lidar))
+                r["after"].append(axis_errors(res.T, c.T_cam_lidar))
+                r["sigma_z"].append(res.observability.sigma[2])
+                for key, T in (("rep_b", T0), ("rep_a", res.T)):
+                    r[key].append(np.linalg.norm(project(HP, c, T_cam_lidar=T).uv - uv_true,
+                                                 axis=1))
         print(f"{seq.name}: done", flush=True)
-    print(f"\nloss={args.loss} centre={args.centre} slack={args.slack} freeze={args.freeze}; "
-          f"{len(paths)} sequences x (coarse + {args.trials} perturbations), first "
-          f"{args.frames} frames each, reprojection on the other frames")
-    print("largest point shift [px] per 0.1 deg / 2 cm step along each singular direction "
-          "(synthetic-truth points at the true T; below 1 px: not observable to that "
-          "tolerance):")
-    for name, sh in weak:
-        print(f"  {name:<22}" + " ".join(f"{x:5.2f}" for x in sh))
-    hdr = ("rot med", "rot p90", "cm med", "cm p90", "pitch", "yaw", "roll", "x cm", "y cm",
-           "z cm", "reproj px")
-    print(f"{'points':<10}{'':>7}" + "".join(f"{h:>10}" for h in hdr))
-    for sel, r in rows.items():
-        if not r["before"]:
-            print(f"{sel:<10} no samples")
-            continue
-        for when, key in (("before", "b"), ("after", "a")):
-            e = np.array(r[when])
-            ax = np.median(np.array(r["ax_" + key]), axis=0)
-            vals = [np.median(e[:, 0]), np.percentile(e[:, 0], 90), np.median(e[:, 1]),
-                    np.percentile(e[:, 1], 90), *ax, _nanmedian(r["rep_" + key])]
-            print(f"{sel:<10}{when:>7}" + "".join(f"{v:>10.3f}" for v in vals))
-        print(f"{'':<10}{'time':>7} median {np.median(r['seconds']):.2f} s per refinement "
-              f"({len(r['seconds'])} runs)")
+    fresh = subprocess.run([sys.executable, "-c", FRESH, str(paths[0]), str(args.frames)],
+                           capture_output=True, text=True, check=True)
+    print(f"\n{len(paths)} sequences of {args.root}/{args.split} x (coarse + {args.trials} "
+          f"random starts up to 2 deg / 10 cm), first {args.frames} frames each, "
+          f"{args.select} points; reprojection on the other frames' obstacle points")
+    print(f"{'':<22}" + "".join(f"{h:>8}" for h in AXES) + "   reproj px")
+    out = {}
+    for name, r in rows.items():
+        b, a = np.array(r["before"]), np.array(r["after"])
+        rb = np.concatenate(r["rep_b"]) if r["rep_b"] else np.zeros(0)
+        ra = np.concatenate(r["rep_a"]) if r["rep_a"] else np.zeros(0)
+        for label, e, rep in (("start", b, rb), (name, a, ra)):
+            for stat, f in (("median", np.median), ("p90", lambda x, axis=None:
+                                                     np.percentile(x, 90, axis=axis))):
+                reproj = f"{f(rep):8.2f}" if len(rep) else ""
+                print(f"{label[:14] + ' ' + stat:<22}" +
+                      "".join(f"{v:8.3f}" for v in f(e, axis=0)) + "   " + reproj)
+        worse = a[:, 5] - b[:, 5] > np.array(r["sigma_z"])
+        print(f"{'':<22}t_z worse than its start by more than its 1-sigma (median "
+              f"{np.median(r['sigma_z']):.2f} cm per px) in {worse.mean():.0%} of "
+              f"{len(a)} runs; time: samples {np.median(r['samples_s']):.2f} s + refine "
+              f"{np.median(r['refine_s']):.2f} s (median)")
+        out[name] = {"params": variants[name].to_dict(), "before": b.tolist(),
+                     "after": a.tolist(), "sigma_z": r["sigma_z"],
+                     "reprojection_px": {"start": [float(np.median(rb)),
+                                                   float(np.percentile(rb, 90))] if len(rb)
+                                         else None,
+                                         "refined": [float(np.median(ra)),
+                                                     float(np.percentile(ra, 90))] if len(ra)
+                                         else None}}
+    print(f"first refinement in a fresh process (imports, samples, refine): "
+          f"{float(fresh.stdout.strip().splitlines()[-1]):.1f} s")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1)
     return 0
 
 

@@ -1,0 +1,194 @@
+"""The road-edge cue and the weak-direction bounds of the extrinsics refinement (six axes)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from smallobs_lite.data.paths import sample_sequence
+from smallobs_lite.extrinsics.edges import boundary_normals, edge_points, road_boundary
+from smallobs_lite.extrinsics.observability import observability
+from smallobs_lite.extrinsics.refine import (
+    axis_errors,
+    edge_sample,
+    make_samples,
+    perturb,
+    refine_extrinsics,
+)
+from smallobs_lite.geometry import project, xi_to_matrix
+from smallobs_lite.params import RefineParams
+from smallobs_lite.pipeline import run_frame
+
+from .test_calibration import CAM, T_TRUE, H, W, _Cal, box_scene
+
+
+def _road_label(T, half_width=3.0, ground=-1.7, x=(3.0, 80.0)):
+    """Label image of a straight road |y| < half_width on the ground plane, seen with T."""
+    corners = np.array([[x[0], -half_width, ground], [x[1], -half_width, ground],
+                        [x[1], half_width, ground], [x[0], half_width, ground]])
+    uv = project(corners, _Cal(T)).uv
+    lab = np.zeros((H, W), np.uint8)
+    cv2.fillConvexPoly(lab, np.round(uv).astype(np.int32), 1)
+    return lab
+
+
+def _edge_scene(T, n=14, half_width=3.0):
+    """One road-edge sample: points on both edges of that road, 5-30 m ahead."""
+    xs = np.linspace(5, 30, n)
+    pts = np.array([[x, s * half_width, -1.7] for s in (-1, 1) for x in xs])
+    return edge_sample(pts, _road_label(T_TRUE, half_width), CAM, T)
+
+
+def _roll(T, deg):
+    xi = np.zeros(6)
+    xi[5] = np.radians(deg)
+    return xi_to_matrix(xi) @ T
+
+
+def test_road_boundary_is_the_transition_line_and_not_the_image_border():
+    lab = np.zeros((20, 30), np.uint8)
+    lab[:, 10:20] = 1  # a vertical road band, touching the top and bottom borders
+    lab[8:10, 14:16] = 2  # an obstacle on it is road for the boundary
+    b = road_boundary(lab)
+    assert b[5, 9] and b[5, 10] and b[5, 19] and b[5, 20]  # both sides of both edges
+    assert not b[5, 8] and not b[5, 11] and not b[9, 13] and not b[9, 14]
+    assert not b[0].any() and not b[-1].any()
+    assert b.sum() == 4 * 18
+    with pytest.raises(ValueError, match="label: expected an \\(H, W\\)"):
+        road_boundary(np.zeros((2, 3, 4)))
+
+
+def test_normals_point_across_the_boundary():
+    lab = _road_label(T_TRUE)
+    b = road_boundary(lab)
+    s = _edge_scene(T_TRUE)
+    n = boundary_normals(lab, b, project(s.points, CAM, T_cam_lidar=T_TRUE).uv)
+    assert np.allclose(np.linalg.norm(n, axis=1), 1.0)
+    # Perpendicular to each projected edge line, and pointing into the road (the left
+    # edge's points, y > 0, lie left of it in the image).
+    uv = project(s.points, CAM, T_cam_lidar=T_TRUE).uv
+    left = s.points[:, 1] > 0
+    for side in (left, ~left):
+        d = uv[side][-1] - uv[side][0]
+        d /= np.linalg.norm(d)
+        assert np.abs(n[side] @ d).max() < 0.1  # 6 deg: a rasterised line
+    assert (n[left, 0] > 0.2).all() and (n[~left, 0] < -0.2).all()
+
+
+def test_edge_points_of_the_samples_project_onto_the_road_boundary():
+    """At the true extrinsics the LiDAR road ends land on the label image's road edge; a
+    1 deg roll moves most of them off it."""
+    seq = sample_sequence("test", 0)  # the curb sequence
+    c = seq.calibration
+    d_true, d_roll = [], []
+    for k in seq.indices[:6]:
+        fr = seq.read_frame(k)
+        pts, rings = edge_points(run_frame(fr))
+        assert len(pts) == len(rings) and len(pts) >= 6
+        s = edge_sample(pts, fr.label, c, c.T_cam_lidar, k, rings)
+        for T, out in ((c.T_cam_lidar, d_true), (_roll(c.T_cam_lidar, 1.0), d_roll)):
+            uv = np.round(project(s.points, c, T_cam_lidar=T).uv).astype(int)
+            ok = (uv[:, 0] >= 0) & (uv[:, 0] < c.width) & (uv[:, 1] >= 0) & \
+                (uv[:, 1] < c.height)
+            out.extend(s.dt[uv[ok, 1], uv[ok, 0]])
+    d_true, d_roll = np.array(d_true), np.array(d_roll)
+    # The rest are road-estimate errors (a ring whose curb was missed runs on over the
+    # sidewalk): what the term's robust cost is for.
+    assert np.median(d_true) <= 0.5 and np.mean(d_true <= 2.0) >= 0.6, d_true
+    assert np.mean(d_roll > 2.0) >= 0.5 and np.median(d_roll) >= 2.0, d_roll
+
+
+def test_road_edges_make_roll_observable_on_a_centre_line_scene():
+    narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.02)
+    alone = observability(narrow, CAM, T_TRUE, min_shift_px=0.2)
+    both = observability(narrow + [_edge_scene(T_TRUE)], CAM, T_TRUE, min_shift_px=0.2)
+    assert any("roll" in d.split("(moves")[0] for d in alone.unobservable)
+    assert not any("roll" in d.split("(moves")[0] for d in both.unobservable), \
+        both.unobservable
+    assert both.sigma[5] < alone.sigma[5] / 3  # [deg per px of noise]
+    assert both.weak.shape[1] == 6 - both.basis.shape[1]
+
+
+def test_the_weak_bound_holds_where_roll_is_unobservable():
+    """Obstacles on the centre line only: roll cannot be observed, so from a start 1 deg
+    off in roll the correction may move at most ``weak_max`` steps along it; with 0 it
+    stays exactly; unbounded it drifts farther than the bound allows."""
+    narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.02)
+    T0 = perturb(_roll(T_TRUE, 1.0), np.random.default_rng(4), max_deg=0.3, max_cm=2.0)
+    for bound in (0.0, 1.0):
+        res = refine_extrinsics(narrow, CAM, T0, max_iters=200, weak_max=bound, prior=1.0)
+        assert res.final_loss <= res.initial_loss
+        assert res.weak_steps.size >= 1
+        assert np.abs(res.weak_steps).max() <= bound + 1e-9, res.weak_steps
+        assert any("unobservable (" in f and "roll" in f for f in res.flags)
+        steps = res.observability.weak_steps(res.xi)
+        np.testing.assert_allclose(steps, res.weak_steps)
+    free = refine_extrinsics(narrow, CAM, T0, max_iters=200, weak_max=None, tz_sigmas=None)
+    assert np.abs(free.weak_steps).max() > 1.0, free.weak_steps
+
+
+def test_with_road_edges_all_six_axes_are_recovered_on_a_synthetic_scene():
+    """Boxes near the centre line plus both road edges: a 1 deg / 5 cm start comes back
+    to within 0.1 deg on every rotation axis; the obstacle loss alone leaves roll off."""
+    narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.05)
+    # This half-size camera (f = 350 px) moves points half as far per step as the course's
+    # (f = 700 px): the weak-direction threshold is halved with it. The start is 5 cm off
+    # in a random direction, so t_z is left free here (its bound: the test below).
+    kw = {"min_shift_px": 0.25, "tz_sigmas": None}
+    rng = np.random.default_rng(7)
+    errs, paper = [], []
+    for _ in range(3):
+        T0 = perturb(T_TRUE, rng, min_deg=1.0, max_deg=1.0, min_cm=5.0, max_cm=5.0)
+        s = narrow + [_edge_scene(T0)]
+        errs.append(axis_errors(refine_extrinsics(s, CAM, T0, edge=1.0, **kw).T, T_TRUE))
+        paper.append(axis_errors(refine_extrinsics(narrow, CAM, T0, edge=0.0, **kw).T,
+                                 T_TRUE))
+    errs, paper = np.array(errs), np.array(paper)
+    assert np.median(errs[:, :3], axis=0).max() <= 0.1, errs
+    assert np.median(paper[:, 2]) > 2 * np.median(errs[:, 2]), (paper, errs)
+
+
+def test_edge_samples_need_a_positive_weight_and_weights_are_checked():
+    narrow = box_scene(T_TRUE, n_boxes=6, seed=3)
+    with pytest.warns(UserWarning, match="road-edge samples ignored"):
+        res = refine_extrinsics(narrow + [_edge_scene(T_TRUE)], CAM, T_TRUE, max_iters=20,
+                                edge=0.0)
+    assert "road-edge samples ignored: the edge weight is 0" in res.flags
+    for name, value in (("edge", -1.0), ("prior", -0.5), ("weak_max", -1.0),
+                        ("edge_scale", 0.0)):
+        with pytest.raises(ValueError, match=f"refine.{name}"):
+            RefineParams(**{name: value})
+    with pytest.raises(ValueError, match="no scan or no road estimate"):
+        edge_points(type("R", (), {"scan": None, "road": None, "points": None})())
+
+
+def test_make_samples_adds_one_edge_sample_per_frame_only_when_asked():
+    seq = sample_sequence("test", 0)
+    c = seq.calibration
+    frames = seq.indices[:3]
+    plain = make_samples(seq, frames=frames, T_init=c.T_cam_lidar, edge=0.0)
+    with_edges = make_samples(seq, frames=frames, T_init=c.T_cam_lidar)  # edge = 1
+    assert all(s.kind == "obstacle" for s in plain)
+    edges = [s for s in with_edges if s.kind == "edge"]
+    assert sorted(s.index for s in edges) == list(frames)
+    assert len(with_edges) - len(edges) == len(plain)
+    for s in edges:
+        assert s.normals.shape == (len(s.points), 2) and len(s.points) >= 6
+
+
+def test_t_z_never_ends_worse_than_its_start_by_more_than_its_sigma():
+    """The default bound on the translation along the optical axis, on the sample data
+    from the coarse start and random ones: |t_z error| after <= before + its 1-sigma."""
+    seq = sample_sequence("test", 1)  # the flat sequence
+    c = seq.calibration
+    rng = np.random.default_rng(3)
+    for T0 in [c.T_cam_lidar_coarse] + [perturb(c.T_cam_lidar, rng) for _ in range(2)]:
+        samples = make_samples(seq, frames=seq.indices[:6], T_init=T0)
+        res = refine_extrinsics(samples, c, T0, max_iters=200)
+        sigma_cm = res.observability.sigma[2]
+        assert res.tz_bound_m == pytest.approx(sigma_cm / 100)
+        assert abs(res.T[2, 3] - T0[2, 3]) <= res.tz_bound_m + 1e-9
+        before, after = axis_errors(T0, c.T_cam_lidar)[5], axis_errors(res.T, c.T_cam_lidar)[5]
+        assert after <= before + sigma_cm + 1e-6, (before, after, sigma_cm)
+        assert any(f.startswith("t_z (along the optical axis) kept within") for f in res.flags)
