@@ -346,6 +346,9 @@ class RefineParams(Params):
     prior: float = _f(0.0, "px", "weight of the quadratic pull towards T_init along the weak "
                       "directions, per step squared (0: none)")
     edge: float = _f(1.0, "", "weight of the road-edge term (0: the paper's loss alone)")
+    trim_px: float | None = _f(10.0, "px", "a second pass leaves out the obstacle points "
+                               "farther than this from their mask after the first (None: one "
+                               "pass)")
     edge_scale: float = _f(8.0, "px", "the road-edge term's robust scale: an edge point "
                            "farther than this from the road boundary pulls less and less")
     seed: int = _f(0, "", "seed of the minibatch order")
@@ -365,6 +368,7 @@ class RefineParams(Params):
                        "max_trans_m", "min_shift_px")
         self._positive("batch", allow_none=True)
         self._positive("edge_scale")
+        self._positive("trim_px", allow_none=True)
         for name in ("centre", "slack", "edge", "prior"):
             if getattr(self, name) < 0:
                 raise ValueError(f"refine.{name}: a weight must be >= 0, got "

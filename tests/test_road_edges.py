@@ -192,3 +192,27 @@ def test_t_z_never_ends_worse_than_its_start_by_more_than_its_sigma():
         before, after = axis_errors(T0, c.T_cam_lidar)[5], axis_errors(res.T, c.T_cam_lidar)[5]
         assert after <= before + sigma_cm + 1e-6, (before, after, sigma_cm)
         assert any(f.startswith("t_z (along the optical axis) kept within") for f in res.flags)
+
+
+def test_a_mis_paired_point_is_trimmed_after_the_first_pass():
+    """A point of another obstacle paired with the wrong mask (what a coarse start does to
+    a detector segment near two obstacles) biases the paper's loss; the second pass
+    leaves it out, and ends nearer the truth."""
+    from smallobs_lite.extrinsics.refine import CalibSample, hausdorff_loss
+
+    boxes = box_scene(T_TRUE, n_boxes=12, seed=5, spread=0.4)
+    a, b = boxes[0], boxes[1]
+    stray = b.points[:1]
+    assert hausdorff_loss([CalibSample(points=stray, mask=a.mask, dt=a.dt)], CAM, T_TRUE,
+                          "hard") > 10.0
+    boxes[0] = CalibSample(points=np.vstack([a.points, stray]), mask=a.mask, dt=a.dt,
+                           index=a.index, rings=np.r_[a.rings, 9])
+    T0 = perturb(T_TRUE, np.random.default_rng(2), min_deg=1.0, max_deg=1.0, max_cm=2.0)
+    kw = {"edge": 0.0, "weak_max": None, "tz_sigmas": None, "min_shift_px": 0.25}
+    one = refine_extrinsics(boxes, CAM, T0, trim_px=None, **kw)
+    two = refine_extrinsics(boxes, CAM, T0, **kw)  # trim_px = 10
+    assert any(f.startswith("trimmed: 1 of") for f in two.flags), two.flags
+    assert two.iterations > one.iterations
+    err_one = axis_errors(one.T, T_TRUE)[:3].max()
+    err_two = axis_errors(two.T, T_TRUE)[:3].max()
+    assert err_two < err_one / 2 and err_two < 0.15, (err_one, err_two)

@@ -506,6 +506,10 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         None: unbounded, the loss alone decides).
     prior : weight [px per step squared] of a quadratic pull towards ``T_init`` along the
         weak directions: a prior that the start is right where the data cannot tell.
+    trim_px : after a first pass, obstacle points farther than this [px] from their mask
+        are taken for mis-paired (a detector segment near a different obstacle at the
+        coarse start) and a second pass runs without them, from ``T_init`` again, so that
+        every bound and the never-worse rule still refer to ``T_init``. None: one pass.
     tz_sigmas : the camera-frame translation along the optical axis (t_z) moves at most
         this many of its observability 1-sigma (per px of noise, ``observability.sigma``)
         from ``T_init``, so that it never ends farther from the truth than the start by
@@ -525,12 +529,9 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
     translation along their line cannot be recovered); ``observability`` is the analysis
     at ``T_init``.
     """
-    torch = import_torch()
     p = resolve(RefineParams, params, overrides)
     obj = objective or Objective.from_params(p)
-    batch, seed, schedule = p.batch, p.seed, p.schedule
-    lr_rot, lr_trans, max_iters, eval_every = p.lr_rot, p.lr_trans, p.max_iters, p.eval_every
-    K, width, height = _camera(calib)
+    _camera(calib)
     T_init = calib.T_cam_lidar if T_init is None else T_init
     T0 = check_rigid(T_init, "T_init", tol=1e-4)
     good, flags = _check_samples(list(samples))
@@ -547,6 +548,56 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
     if len(allp) < 3 or sv[1] < 1e-3 * max(sv[0], 1e-12):
         flags.append("points are collinear (or fewer than 3): translation along their line "
                      "and rotation about it are unobservable")
+    res = _refine(good, calib, T0, p, obj, list(flags))
+    if p.trim_px is None:
+        return res
+    kept, dropped = _trim(good, calib, res.T, p.trim_px)
+    if not dropped or not kept:
+        return res
+    first = res
+    n_pts = sum(len(s.points) for s in good if s.kind != "edge")
+    res = _refine(kept, calib, T0, p, obj, flags + [
+        f"trimmed: {dropped} of {n_pts} obstacle points lay more than {p.trim_px:g} px from "
+        f"their mask after a first pass (loss {first.final_loss:.2f} px) and were left out "
+        "of the second"])
+    res.iterations += first.iterations
+    res.seconds += first.seconds
+    return res
+
+
+def _trim(samples, calib, T, trim_px: float):
+    """The samples without the obstacle points farther than ``trim_px`` from their mask at
+    ``T`` (samples left empty are dropped; road-edge samples are kept: their cost is
+    robust already), and how many points were dropped."""
+    torch = import_torch()
+    obs = [s for s in samples if s.kind != "edge"]
+    if not obs:
+        return list(samples), 0
+    K, width, height = _camera(calib)
+    packed = PackedSamples(obs, width, height)
+    with torch.no_grad():
+        hd = packed.terms(torch.as_tensor(K), torch.as_tensor(np.asarray(T, np.float64)),
+                          extras=False).hausdorff.numpy()
+    sid = packed.sid.numpy()
+    out, dropped = [s for s in samples if s.kind == "edge"], 0
+    for i, s in enumerate(obs):
+        ok = hd[sid == i] <= trim_px
+        dropped += int((~ok).sum())
+        if ok.all():
+            out.append(s)
+        elif ok.any():
+            out.append(CalibSample(points=s.points[ok], mask=s.mask, dt=s.dt, index=s.index,
+                                   rings=None if s.rings is None else np.asarray(s.rings)[ok],
+                                   kind=s.kind, normals=None, sequence=s.sequence))
+    return out, dropped
+
+
+def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> RefineResult:
+    """One pass of :func:`refine_extrinsics` on checked samples."""
+    torch = import_torch()
+    batch, seed, schedule = p.batch, p.seed, p.schedule
+    lr_rot, lr_trans, max_iters, eval_every = p.lr_rot, p.lr_trans, p.max_iters, p.eval_every
+    K, width, height = _camera(calib)
     t_start = time.perf_counter()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
