@@ -282,7 +282,7 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
     T0 = c.T_cam_lidar_coarse
     samples = pool_samples(train, frames_per_sequence=calib_frames, select="detector",
                            T_init=T0, params=refine, lidar=lidar)
-    used: dict[str, list[int]] = {}
+    used: dict[str, set[int]] = {}
     for smp in samples:
         used.setdefault(smp.sequence, set()).add(int(smp.index))
     summary = {"frames": sum(len(v) for v in used.values()), "samples": len(samples),
@@ -494,6 +494,8 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
     root = Path(data_root).expanduser().resolve()
     out = None if out is None else Path(out).expanduser().resolve()
     t_start = time.perf_counter()
+    # Which code made the run, read when it starts: files edited while it runs are not it.
+    code = _code_version()
     splits = {sp: _limit([load_sequence(p) for p in load_split(root, sp)], s.max_frames)
               for sp in ("train", "val", "test")}
     for sp, seqs in splits.items():
@@ -583,7 +585,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         "data": str(root), "test_frames_scored": len(truth), "instances": instances,
         "extrinsics": refined, "results": results, "timing": timing,
         "machine": {"python": platform.python_version(), "platform": platform.platform()},
-        "code": _code_version(),
+        "code": code,
     }
     if out is not None:
         out = Path(out).expanduser().resolve()

@@ -106,11 +106,17 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     )
 
     seqs = _calibration_sequences(args.sequence)
-    pooled = len(seqs) > 1
-    if pooled and args.frames is not None:
+    if args.frames_per_sequence is not None and args.frames_per_sequence < 1:
+        raise ValueError(f"--frames-per-sequence: expected a positive integer, got "
+                         f"{args.frames_per_sequence}")
+    if args.frames is not None and args.frames_per_sequence is not None:
+        raise ValueError("--frames and --frames-per-sequence: give one of them")
+    pooled = len(seqs) > 1 or args.frames_per_sequence is not None
+    if len(seqs) > 1 and args.frames is not None:
         raise ValueError("--frames: several sequences are pooled; use --frames-per-sequence")
     if pooled:
-        same_rig([q.calibration for q in seqs], "calibrate", names=[str(q.path) for q in seqs])
+        same_rig([q.calibration for q in seqs], "calibrate", names=[str(q.path) for q in seqs],
+                 start="T_cam_lidar_coarse" if args.init == "coarse" else "T_cam_lidar")
     seq = seqs[0]
     c = seq.calibration
     if args.init == "coarse" and c.T_cam_lidar_coarse is None:
@@ -137,12 +143,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         samples = make_samples(seq, frames=_parse_frames(args.frames, seq), select=args.select,
                                T_init=T0, params=refine, lidar=method.lidar)
     if not any(s.kind == "obstacle" for s in samples) and not refine.edge:
-        raise ValueError(f"{seq.path}: no frame with labelled obstacles and LiDAR obstacle "
+        where = seq.path if len(seqs) == 1 else f"{len(seqs)} sequences ({seq.path} ...)"
+        raise ValueError(f"{where}: no frame with labelled obstacles and LiDAR obstacle "
                          "points near them")
     res = refine_extrinsics(samples, c, T0, refine)
     obst = [s for s in samples if s.kind == "obstacle"]
     edges = [s for s in samples if s.kind == "edge"]
-    name = seq.name if not pooled else f"{len(seqs)} sequences pooled ({seqs[0].name} ...)"
+    name = seq.name if len(seqs) == 1 else f"{len(seqs)} sequences pooled ({seqs[0].name} ...)"
     print(f"sequence   {name}: {len({(s.sequence, s.index) for s in samples})} frames, "
           f"{len(obst)} obstacles, {sum(len(s.points) for s in obst)} points ({args.select})"
           + (f", {sum(len(s.points) for s in edges)} road-edge points" if edges else ""))

@@ -186,7 +186,10 @@ def test_t_z_never_ends_worse_than_its_start_by_more_than_its_sigma():
     for T0 in [c.T_cam_lidar_coarse] + [perturb(c.T_cam_lidar, rng) for _ in range(2)]:
         samples = make_samples(seq, frames=seq.indices[:6], T_init=T0)
         res = refine_extrinsics(samples, c, T0, max_iters=200)
-        sigma_cm = res.observability.sigma[2]
+        # t_z of [R | nu] T0 is (R t0 + nu)_z: its gradient in xi at 0
+        g = [0.0, 0.0, 1.0, T0[1, 3], -T0[0, 3], 0.0]
+        sigma_cm = 100 * res.observability.sigma_of(g)
+        assert sigma_cm == pytest.approx(res.observability.sigma[2], rel=0.05)
         assert res.tz_bound_m == pytest.approx(sigma_cm / 100)
         assert abs(res.T[2, 3] - T0[2, 3]) <= res.tz_bound_m + 1e-9
         before, after = axis_errors(T0, c.T_cam_lidar)[5], axis_errors(res.T, c.T_cam_lidar)[5]
@@ -216,3 +219,48 @@ def test_a_mis_paired_point_is_trimmed_after_the_first_pass():
     err_one = axis_errors(one.T, T_TRUE)[:3].max()
     err_two = axis_errors(two.T, T_TRUE)[:3].max()
     assert err_two < err_one / 2 and err_two < 0.15, (err_one, err_two)
+
+
+def test_every_bound_holds_at_once_on_the_result():
+    """weak_max = 0 with a start whose rotation alone moves t_z past its bound, and a tight
+    trust region: the returned correction is inside all three (alternating projections,
+    and only feasible iterates are candidates)."""
+    from smallobs_lite.extrinsics.refine import _Bounds
+
+    narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.02)
+    T0 = perturb(T_TRUE, np.random.default_rng(6), min_deg=1.5, max_deg=1.5, max_cm=1.0)
+    res = refine_extrinsics(narrow, CAM, T0, max_iters=200, weak_max=0.0, tz_sigmas=0.2,
+                            max_rot_deg=1.0, edge=0.0)
+    assert res.weak_steps.size >= 1 and np.abs(res.weak_steps).max() <= 1e-6
+    assert abs(res.T[2, 3] - T0[2, 3]) <= res.tz_bound_m + 1e-6
+    assert np.degrees(np.linalg.norm(res.xi[3:])) <= 1.0 + 1e-6
+    assert res.final_loss <= res.initial_loss
+    # The projection itself, on random corrections.
+    rng = np.random.default_rng(0)
+    weak = np.linalg.qr(rng.normal(size=(6, 2)))[0]
+    b = _Bounds(weak, 0.5, np.array([0.02] * 3 + [np.radians(0.1)] * 3), 0.004,
+                np.array([0.05, -0.45, -0.25]), np.radians(2.0), 0.1)
+    for _ in range(50):
+        xi, ok = b.project(np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 0.05, 3)])
+        assert ok and b.inside(xi)
+
+
+def test_the_pooled_calibration_reads_no_validation_or_test_frame(monkeypatch):
+    """Only training frames refine the rig: reading a frame of any other sequence fails."""
+    from smallobs_lite.ablation import refine_pooled_extrinsics
+    from smallobs_lite.data import Sequence, load_sequence, load_split
+    from smallobs_lite.data.paths import samples_root
+
+    train = [load_sequence(p) for p in load_split(samples_root(), "train")]
+    others = [load_sequence(p) for sp in ("val", "test") for p in load_split(samples_root(), sp)]
+    real = Sequence.read_frame
+
+    def guarded(self, k):
+        assert self.path.parent.name == "train", f"read {self.path} frame {k}"
+        return real(self, k)
+
+    monkeypatch.setattr(Sequence, "read_frame", guarded)
+    out = refine_pooled_extrinsics(train, train + others, calib_frames=2,
+                                   refine=RefineParams(max_iters=20))
+    assert all(out[q.name]["frames"] == [] for q in others)
+    assert out[train[0].name]["frames"] and out[train[0].name]["pooled"]["frames"] == 2

@@ -262,6 +262,48 @@ def test_label_stride_writes_every_other_label(tmp_path):
     assert json.loads((path / "ground_truth" / "scene.json").read_text())["label_stride"] == 2
 
 
+def test_one_vehicle_one_calibration(tmp_path, monkeypatch):
+    """Sequences of a preset share their vehicle's camera and calibrations (the samples:
+    all four); a sequence with ``vehicle=None`` has a camera of its own; a cached set made
+    by another generator version is made again."""
+    from smallobs_lite.data import Calibration, load_split
+    from smallobs_lite.data.paths import samples_root
+    from smallobs_lite.synth import GENERATOR_VERSION
+    from smallobs_lite.synth import course as datasets
+    from smallobs_lite.synth.generate import SequenceSpec, generate_sequence
+
+    calibs = [load_sequence(p).calibration for sp in ("train", "val", "test")
+              for p in load_split(samples_root(), sp)]
+    assert len(calibs) == 4
+    for c in calibs[1:]:
+        for a, b in ((c.K, calibs[0].K), (c.T_cam_lidar, calibs[0].T_cam_lidar),
+                     (c.T_cam_lidar_coarse, calibs[0].T_cam_lidar_coarse)):
+            np.testing.assert_array_equal(a, b)
+    own = generate_sequence(SequenceSpec("val", "syn_own", 1, False, False, vehicle=None),
+                            tmp_path / "syn_own", seed=0, preset="test")
+    car = generate_sequence(SequenceSpec("val", "syn_car", 1, False, False),
+                            tmp_path / "syn_car", seed=0, preset="test")
+    c_own, c_car = Calibration.load(own / "calib.json"), Calibration.load(car / "calib.json")
+    assert not np.allclose(c_own.T_cam_lidar, c_car.T_cam_lidar)
+    np.testing.assert_array_equal(c_car.T_cam_lidar, calibs[0].T_cam_lidar)  # seed 0's car
+    assert json.loads((car / "ground_truth" / "scene.json").read_text())["vehicle"] == "car"
+    with pytest.raises(ValueError, match="x: vehicle must be a non-empty name or None"):
+        SequenceSpec("val", "x", 2, False, False, vehicle="")
+
+    root = tmp_path / "cache" / "tiny-seed0"
+    (root / "test").mkdir(parents=True)
+    car.rename(root / "test" / "syn_car")
+    (root / "MANIFEST.sha256").write_text("")
+    scene = root / "test" / "syn_car" / "ground_truth" / "scene.json"
+    old = json.loads(scene.read_text()) | {"generator_version": "0"}
+    scene.write_text(json.dumps(old))
+    assert datasets._generator_version(root) == "0" != GENERATOR_VERSION
+    monkeypatch.setenv("SMALLOBS_CACHE", str(tmp_path / "cache"))
+    assert datasets.course_data(preset="tiny", progress=False) == root
+    assert datasets._generator_version(root) == GENERATOR_VERSION
+    assert load_sequence(root / "test" / "syn_tiny").num_labelled == 3
+
+
 def test_unknown_rig_is_refused(tmp_path):
     from smallobs_lite.synth.generate import SequenceSpec
 

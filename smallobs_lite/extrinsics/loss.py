@@ -6,8 +6,8 @@ few vectorised operations whatever the number of samples:
 
 * the distance transform of each mask, cropped to the mask's box plus ``margin`` px and
   sampled bilinearly at the projected points (a point outside the crop gets the value at
-  the crop border plus its distance to the border: exact straight out from the mask, an
-  over-estimate of at most ~40 % diagonally, and exact wherever the loss is small);
+  the crop border plus its distance to the border: an upper bound, at most sqrt(2) times
+  the true distance, and exact wherever the loss is small);
 * the mask's extent per row (leftmost and rightmost pixel) and per column (top and bottom
   pixel), interpolated linearly at a projected position;
 * for each LiDAR segment (the points of one ring on one obstacle) its two extreme-azimuth
@@ -56,11 +56,11 @@ def distance_transform(mask: np.ndarray, margin: int | None = None) -> np.ndarra
     Parameters
     ----------
     mask : (H, W) bool. Returns (H, W) float32, 0 on the mask.
-    margin : None (default): exact everywhere. A number of pixels: exact within the mask's
-        box grown by ``margin`` (every mask pixel lies in it, so the crop's transform is
-        the image's); beyond it, the value at the nearest pixel of that box plus the
-        distance to the box, the same extension :class:`PackedSamples` uses (exact
-        straight out, at most ~40 % too large diagonally). Several times faster for a
+    margin : None (default): exact everywhere. A number of pixels (>= 0): exact within the
+        mask's box grown by ``margin`` (every mask pixel lies in it, so the crop's
+        transform is the image's); beyond it, the value at the nearest pixel of that box
+        plus the distance to the box, the same extension :class:`PackedSamples` uses: an
+        upper bound, at most sqrt(2) times the true distance. Several times faster for a
         small mask in a large image.
     """
     from scipy.ndimage import distance_transform_edt
@@ -70,6 +70,9 @@ def distance_transform(mask: np.ndarray, margin: int | None = None) -> np.ndarra
         raise ValueError("distance_transform: the mask is empty")
     if margin is None:
         return distance_transform_edt(~m).astype(np.float32)
+    if isinstance(margin, bool) or not isinstance(margin, (int, np.integer)) or margin < 0:
+        raise ValueError(f"distance_transform: margin must be a pixel count >= 0 or None, "
+                         f"got {margin!r}")
     H, W = m.shape
     ys, xs = np.nonzero(m)
     y0, y1 = max(ys.min() - margin, 0), min(ys.max() + margin, H - 1)

@@ -43,11 +43,26 @@ class Observability:
     unobservable: list[str]
     weak: np.ndarray = None
     sigma: np.ndarray = None
+    #: (6, 6) Fisher information of xi [per m^2, per rad^2] for one pixel of noise per
+    #: measured direction (zero rows and columns outside ``coords``).
+    fisher: np.ndarray = None
 
     def project(self, xi: np.ndarray) -> np.ndarray:
         """The part of a correction ``xi`` (6,) that lies in the observable subspace."""
         a = np.asarray(xi, np.float64) / self.scale
         return self.scale * (self.basis @ (self.basis.T @ a))
+
+    def sigma_of(self, g) -> float:
+        """The 1-sigma per px of noise of the linear function ``g @ xi`` of the correction
+        (``g`` (6,) in the units of xi: m and rad), e.g. one coordinate of the refined
+        translation; inf when the points say nothing about it."""
+        g = np.asarray(g, np.float64)
+        w, U = np.linalg.eigh(self.fisher)
+        proj = U.T @ g
+        big = w > 1e-9 * max(float(w.max()), 1e-300)
+        if np.any(np.abs(proj[~big]) > 1e-9 * max(float(np.abs(g).max()), 1e-300)):
+            return float("inf")
+        return float(np.sqrt(np.sum(proj[big] ** 2 / w[big])))
 
     def weak_steps(self, xi: np.ndarray) -> np.ndarray:
         """(6 - k,) how many tolerance steps a correction ``xi`` (6,) moves along each
@@ -97,6 +112,9 @@ def observability(samples, calib, T, tol_deg: float = 0.1, tol_cm: float = 2.0,
     if isinstance(samples, PackedSamples) or samples is None:
         obs_pack = samples
     else:
+        if edges is not None:
+            raise ValueError("observability: edges= goes with packed samples; a list of "
+                             "samples carries its road-edge samples itself (kind='edge')")
         obs_pack, edges = pack(list(samples), width, height)
     scale = np.array([tol_cm / 100.0] * 3 + [np.radians(tol_deg)] * 3)
     Kt = torch.as_tensor(np.asarray(K, np.float64))
@@ -142,8 +160,10 @@ def observability(samples, calib, T, tol_deg: float = 0.1, tol_cm: float = 2.0,
     unobs = [f"{_describe(directions[:, k])} (moves points by at most {shifts[k]:.2f} px "
              f"per {tol_deg:g} deg / {tol_cm:g} cm)" for k in np.flatnonzero(~obs)]
     sigma = np.full(6, np.inf)
+    fisher = np.zeros((6, 6))
     if J.size:
         F = (J / scale[coords]).T @ (J / scale[coords])
+        fisher[np.ix_(coords, coords)] = F
         w, U = np.linalg.eigh(F)
         inv = np.where(w > 1e-9 * max(w.max(), 1e-300), 1.0 / np.maximum(w, 1e-300), np.inf)
         with np.errstate(invalid="ignore"):
@@ -152,7 +172,7 @@ def observability(samples, calib, T, tol_deg: float = 0.1, tol_cm: float = 2.0,
                                                 np.degrees(1.0))
     return Observability(basis=directions[:, obs], directions=directions, shifts=shifts,
                          scale=scale, unobservable=unobs, weak=directions[:, ~obs],
-                         sigma=sigma)
+                         sigma=sigma, fisher=fisher)
 
 
 def _largest_shift(d: np.ndarray, kinds: list[int]) -> float:

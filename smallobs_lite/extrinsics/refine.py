@@ -29,6 +29,7 @@ Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -144,6 +145,7 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
         T_init = calib.T_cam_lidar_coarse if calib.T_cam_lidar_coarse is not None else \
             calib.T_cam_lidar
     out = []
+    no_road = False
     W, H = calib.width, calib.height
     for k in (seq.indices if frames is None else frames):
         if k not in seq.indices:
@@ -153,7 +155,14 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             continue
         mask = fr.label >= 2
         result = run_frame(fr, params=method) if select == "detector" or p.edge > 0 else None
-        if p.edge > 0:
+        if p.edge > 0 and (result.road is None or result.scan is None):
+            if not no_road:
+                warnings.warn(f"make_samples: {seq.name}: the LiDAR stage gives no road "
+                              f"estimate (LidarParams.road = {method.lidar.road!r}), so no "
+                              "road-edge samples; set refine.edge = 0 to use the paper's "
+                              "loss alone", stacklevel=2)
+            no_road = True
+        elif p.edge > 0:
             e_pts, e_rings = edge_points(result)
             e = edge_sample(e_pts, fr.label, calib, T_init, int(k), e_rings)
             if e is not None:
@@ -255,10 +264,12 @@ def edge_sample(points, label, calib, T_init, index: int = -1, rings=None,
                                                              margin=margin))
 
 
-def same_rig(calibs, what: str = "sequences", names=None) -> None:
+def same_rig(calibs, what: str = "sequences", names=None,
+             start: str = "T_cam_lidar_coarse") -> None:
     """Raise ``ValueError`` unless the calibrations describe one rig: the same camera
-    matrix, image size and coarse extrinsics (what a pooled refinement starts from).
-    ``names``: what to call each calibration in the message (default: its source)."""
+    matrix, image size and starting extrinsics (``start``: the field a pooled refinement
+    starts from, ``T_cam_lidar_coarse`` or ``T_cam_lidar``). ``names``: what to call each
+    calibration in the message (default: its source)."""
     calibs = list(calibs)
     if not calibs:
         raise ValueError(f"{what}: nothing to pool")
@@ -267,8 +278,7 @@ def same_rig(calibs, what: str = "sequences", names=None) -> None:
     for c, name in zip(calibs[1:], names[1:], strict=True):
         for field_name, a, b in (("K", c0.K, c.K), ("image size", (c0.width, c0.height),
                                                     (c.width, c.height)),
-                                 ("T_cam_lidar_coarse", c0.T_cam_lidar_coarse,
-                                  c.T_cam_lidar_coarse)):
+                                 (start, getattr(c0, start), getattr(c, start))):
             if (a is None) != (b is None) or (a is not None and not np.allclose(
                     np.asarray(a, np.float64), np.asarray(b, np.float64), atol=1e-9)):
                 raise ValueError(f"{what}: {names[0]!r} and {name!r} differ in "
@@ -301,7 +311,14 @@ def pool_samples(sequences, frames_per_sequence: int | None = None, select: str 
         raise ValueError(f"frames_per_sequence: expected a positive integer or None, got "
                          f"{frames_per_sequence!r}")
     seqs = list(sequences)
-    same_rig([s.calibration for s in seqs], names=[str(s.path) for s in seqs])
+    # What every sequence's samples are selected with must be one T.
+    if T_init is not None:  # an explicit start: the sequences need only share the camera
+        start = "K"
+    elif all(s.calibration.T_cam_lidar_coarse is not None for s in seqs):
+        start = "T_cam_lidar_coarse"
+    else:
+        start = "T_cam_lidar"
+    same_rig([s.calibration for s in seqs], names=[str(s.path) for s in seqs], start=start)
     out = []
     for seq in seqs:
         labelled = [k for k in seq.indices if seq.has_label(k)]
@@ -348,17 +365,20 @@ def perturb(T, rng: np.random.Generator, max_deg: float = 2.0, max_cm: float = 1
 def _check_samples(samples) -> tuple[list, list[str]]:
     flags, good = [], []
     for s in samples:
+        where = f"{s.sequence + ' ' if s.sequence else ''}frame {s.index} ({s.kind} sample)"
         if s.points is None or len(s.points) == 0:
-            flags.append(f"frame {s.index}: no points, skipped")
+            flags.append(f"{where}: no points, skipped")
             continue
         if not np.asarray(s.mask).any():
-            flags.append(f"frame {s.index}: empty obstacle mask, skipped")
+            flags.append(f"{where}: empty mask, skipped")
             continue
         if not np.all(np.isfinite(s.points)):
-            flags.append(f"frame {s.index}: non-finite points removed")
+            flags.append(f"{where}: non-finite points removed")
             ok = np.all(np.isfinite(s.points), axis=1)
-            s = CalibSample(points=s.points[ok], mask=s.mask, dt=s.dt, index=s.index,
-                            rings=None if s.rings is None else np.asarray(s.rings)[ok])
+            s = dataclasses.replace(
+                s, points=s.points[ok],
+                rings=None if s.rings is None else np.asarray(s.rings)[ok],
+                normals=None if s.normals is None else np.asarray(s.normals)[ok])
             if len(s.points) == 0:
                 continue
         good.append(s)
@@ -523,8 +543,11 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
     Returns
     -------
     RefineResult; its ``T`` never has a higher objective than ``T_init`` (``initial_loss``
-    and ``final_loss`` are that objective, prior included: 0 at ``T_init``) and never
-    moves along a weak direction by more than ``weak_max`` steps (``weak_steps``).
+    and ``final_loss`` are that objective, prior included: 0 at ``T_init``; after a
+    trimming pass, the objective of the points kept), never moves along a weak direction
+    by more than ``weak_max`` steps (``weak_steps``) nor t_z by more than ``tz_bound_m``,
+    and stays in the trust region: only iterates inside every bound are candidates.
+    ``iterations`` and ``seconds`` count both passes; ``history`` is the last pass's.
     ``flags`` lists skipped samples and weak directions (e.g. collinear points:
     translation along their line cannot be recovered); ``observability`` is the analysis
     at ``T_init``.
@@ -586,10 +609,56 @@ def _trim(samples, calib, T, trim_px: float):
         if ok.all():
             out.append(s)
         elif ok.any():
-            out.append(CalibSample(points=s.points[ok], mask=s.mask, dt=s.dt, index=s.index,
-                                   rings=None if s.rings is None else np.asarray(s.rings)[ok],
-                                   kind=s.kind, normals=None, sequence=s.sequence))
+            out.append(dataclasses.replace(
+                s, points=s.points[ok],
+                rings=None if s.rings is None else np.asarray(s.rings)[ok]))
     return out, dropped
+
+
+class _Bounds:
+    """The set a correction xi must stay in: along each weak direction (columns of
+    ``weak``, scaled units) at most ``weak_max`` steps; t_z of ``[R | nu] T0`` within
+    ``tz_bound`` [m] of T0's; the trust region ``|omega| <= max_rot`` [rad],
+    ``|nu| <= max_trans`` [m]. Each is convex and holds 0 (the start)."""
+
+    def __init__(self, weak, weak_max, scale, tz_bound, t0, max_rot, max_trans,
+                 tol: float = 1e-7):
+        self.weak = np.asarray(weak, np.float64) if weak_max is not None else np.zeros((6, 0))
+        self.weak_max, self.scale, self.tz_bound = weak_max, np.asarray(scale), tz_bound
+        self.t0, self.max_rot, self.max_trans, self.tol = np.asarray(t0), max_rot, max_trans, tol
+
+    def tz_move(self, xi) -> float:
+        from ..geometry import so3_exp
+
+        return float((so3_exp(xi[3:]) @ self.t0)[2] - self.t0[2] + xi[2])
+
+    def inside(self, xi) -> bool:
+        a = xi / self.scale
+        return bool((np.abs(self.weak.T @ a) <= (self.weak_max or 0.0) + self.tol).all()
+                    and (self.tz_bound is None or abs(self.tz_move(xi)) <=
+                         self.tz_bound + self.tol)
+                    and np.linalg.norm(xi[3:]) <= self.max_rot + self.tol
+                    and np.linalg.norm(xi[:3]) <= self.max_trans + self.tol)
+
+    def project(self, xi, rounds: int = 50) -> tuple[np.ndarray, bool]:
+        """xi moved into the set by alternating projections, and whether it got there."""
+        xi = np.array(xi, np.float64)
+        for _ in range(rounds):
+            if self.weak.shape[1]:
+                a = xi / self.scale
+                c = self.weak.T @ a
+                xi = (a - self.weak @ (c - np.clip(c, -self.weak_max, self.weak_max))) * \
+                    self.scale
+            if self.tz_bound is not None:  # nu_z shifts t_z one for one
+                d = self.tz_move(xi) - xi[2]
+                xi[2] = np.clip(xi[2], -self.tz_bound - d, self.tz_bound - d)
+            # One factor for all of xi keeps every slab, which holds 0.
+            f = min(1.0, self.max_rot / max(np.linalg.norm(xi[3:]), 1e-300),
+                    self.max_trans / max(np.linalg.norm(xi[:3]), 1e-300))
+            xi *= f
+            if self.inside(xi):
+                return xi, True
+        return xi, self.inside(xi)
 
 
 def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> RefineResult:
@@ -606,17 +675,18 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
     how = "left free" if p.weak_max is None else \
         "kept at T_init" if p.weak_max == 0 else f"within {p.weak_max:g} steps of T_init"
     flags += [f"unobservable ({how}): {d}" for d in ob.unobservable]
-    # The weak directions of the rotation alone (the rotation-first phase) and of all six.
-    ob_rot = observability(packed, calib, T0, min_shift_px=p.min_shift_px, edges=edges,
-                           coords=range(3, 6))
     scale = torch.as_tensor(ob.scale)
-    weak_all, weak_rot = torch.as_tensor(ob.weak), torch.as_tensor(ob_rot.weak)
-    tz_bound = None if p.tz_sigmas is None else p.tz_sigmas * min(ob.sigma[2], 1e4) / 100.0
-    t0 = torch.as_tensor(T0[:3, 3])
+    weak_all = torch.as_tensor(ob.weak)
+    t0 = T0[:3, 3]
+    # t_z of T = [R | nu] T0 is (R t0 + nu)_z: near xi = 0 its gradient in xi is g.
+    sigma_tz = ob.sigma_of([0.0, 0.0, 1.0, t0[1], -t0[0], 0.0])
+    tz_bound = None if p.tz_sigmas is None else p.tz_sigmas * min(sigma_tz, 100.0)
     if tz_bound is not None:
         flags.append(f"t_z (along the optical axis) kept within {100 * tz_bound:.2f} cm of "
-                     f"T_init ({p.tz_sigmas:g} x its 1-sigma of {ob.sigma[2]:.2f} cm per px)")
-    from ..geometry import so3_exp_torch
+                     f"T_init ({p.tz_sigmas:g} x its 1-sigma of {100 * sigma_tz:.2f} cm per "
+                     "px)")
+    bounds = _Bounds(ob.weak, p.weak_max, ob.scale, tz_bound, t0, np.radians(p.max_rot_deg),
+                     p.max_trans_m)
     Kt = torch.as_tensor(K)
     T0t = torch.as_tensor(T0)
     nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -644,7 +714,7 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
     since_best = 0
     order: list[int] = []
     switch = max_iters // 2 if schedule == "rotation-first" else 0
-    max_rot, max_trans_m, patience = np.radians(p.max_rot_deg), p.max_trans_m, p.patience
+    patience = p.patience
     n = packed.n if packed is not None else 0
     for it in range(1, max_iters + 1):
         opt.param_groups[1]["lr"] = 0.0 if it <= switch else opt.param_groups[1].get(
@@ -662,31 +732,17 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
             flags.append(f"iteration {it}: non-finite gradient, stopped")
             break
         opt.step()
-        with torch.no_grad():  # project back into the trust region and the weak bounds
-            if p.weak_max is not None:
-                Vw = weak_rot if it <= switch else weak_all
-                a = torch.cat([nu, omega]) / scale
-                c = Vw.T @ a
-                a = a - Vw @ (c - c.clamp(-p.weak_max, p.weak_max))
-                if it <= switch:  # the rotation phase moves the rotation only
-                    a[:3] = 0.0
-                nu.copy_(a[:3] * scale[:3])
-                omega.copy_(a[3:] * scale[3:])
-            n_w, n_t = float(omega.norm()), float(nu.norm())
-            if n_w > max_rot:
-                omega.mul_(max_rot / n_w)
-            if n_t > max_trans_m:
-                nu.mul_(max_trans_m / n_t)
-            if tz_bound is not None:  # T = [R | nu] T0: t_z moves by (R t0 - t0)_z + nu_z
-                dz = float((so3_exp_torch(omega) @ t0)[2] - t0[2])
-                nu[2].clamp_(-tz_bound - dz, tz_bound - dz)
+        with torch.no_grad():  # back into the trust region and the bounds, jointly
+            xi_now, feasible = bounds.project(torch.cat([nu, omega]).numpy())
+            nu.copy_(torch.as_tensor(xi_now[:3]))
+            omega.copy_(torch.as_tensor(xi_now[3:]))
         res.history.append(float(batch_loss.detach()))
-        xi_now = torch.cat([nu, omega]).detach().numpy().copy()
         res.params.append(xi_now)
         if it % eval_every == 0 or it == max_iters:
             fl = full_loss(xi_now)
             res.full_history.append((it, fl))
-            if fl < best_loss - 1e-6:
+            # Only an iterate inside every bound may be returned (0, the start, is).
+            if feasible and fl < best_loss - 1e-6:
                 best_loss, best_xi, since_best = fl, xi_now, 0
             else:
                 since_best += eval_every

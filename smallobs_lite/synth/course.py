@@ -27,6 +27,11 @@ def course_data(preset: str = "course", seed: int = 0, progress: bool = True) ->
             return root
         print(f"{root}: made by generator version {found}, this is version "
               f"{GENERATOR_VERSION}: generating it again")
+        import shutil
+
+        # The folder is this package's cache of that preset: none of it is kept, so that
+        # no sequence of the old version survives beside the new ones.
+        shutil.rmtree(root)
     generate(root, preset=preset, seed=seed, overwrite=True, progress=progress)
     return root
 
