@@ -264,3 +264,28 @@ def test_the_pooled_calibration_reads_no_validation_or_test_frame(monkeypatch):
                                    refine=RefineParams(max_iters=20))
     assert all(out[q.name]["frames"] == [] for q in others)
     assert out[train[0].name]["frames"] and out[train[0].name]["pooled"]["frames"] == 2
+
+
+def test_six_axes_within_the_targets_on_generated_frames():
+    """The package's default refinement (detector points + road edges, bounds, trimming)
+    on a generated sequence, from its coarse extrinsics and two random starts: median
+    error <= 0.1 deg on pitch, yaw and roll and <= 2 cm on x and y; t_z never ends worse
+    than its start by more than its bound. The paper's loss alone misses roll."""
+    seq = sample_sequence("test", 0)
+    c = seq.calibration
+    rng = np.random.default_rng(1)
+    errs, paper, z_ok = [], [], []
+    for T0 in [c.T_cam_lidar_coarse] + [perturb(c.T_cam_lidar, rng) for _ in range(2)]:
+        samples = make_samples(seq, T_init=T0)
+        res = refine_extrinsics(samples, c, T0)
+        errs.append(axis_errors(res.T, c.T_cam_lidar))
+        before = axis_errors(T0, c.T_cam_lidar)
+        z_ok.append(errs[-1][5] <= before[5] + 100 * res.tz_bound_m + 1e-6)
+        obstacles = [s for s in samples if s.kind == "obstacle"]
+        paper.append(axis_errors(refine_extrinsics(obstacles, c, T0, edge=0.0, weak_max=None,
+                                                   tz_sigmas=None, trim_px=None).T,
+                                 c.T_cam_lidar))
+    med, med_paper = np.median(errs, axis=0), np.median(paper, axis=0)
+    assert med[:3].max() <= 0.1 and med[3:5].max() <= 2.0, np.round(errs, 3)
+    assert all(z_ok)
+    assert med_paper[2] > 2 * med[2], (med_paper, med)
