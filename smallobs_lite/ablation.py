@@ -52,7 +52,8 @@ __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
            "CALIBRATIONS", "instance_distance", "config_params",
            "instance_identity", "reference_coverage", "row_interval"]
 
-#: Input configurations: name -> build_set arguments (extrinsics "refined" = per sequence).
+#: Input configurations: name -> build_set arguments (extrinsics "refined": the run's
+#: refinement, one T per sequence name; pooled, the same T for all).
 CONFIGS: dict[str, dict] = {
     "rgb": {"input": "rgb"},
     "rgb+cm": {"input": "rgb+cm", "extrinsics": "refined"},

@@ -119,7 +119,9 @@ def main() -> int:
                 r["refine_s"].append(res.seconds)
                 r["before"].append(axis_errors(T0, c.T_cam_lidar))
                 r["after"].append(axis_errors(res.T, c.T_cam_lidar))
-                r["sigma_z"].append(res.observability.sigma[2])
+                # the 1-sigma of t_z = (R t0 + nu)_z, what the bound tz_sigmas refers to
+                r["sigma_z"].append(100 * res.observability.sigma_of(
+                    [0.0, 0.0, 1.0, T0[1, 3], -T0[0, 3], 0.0]))
                 for key, T in (("rep_b", T0), ("rep_a", res.T)):
                     r[key].append(np.linalg.norm(project(HP, c, T_cam_lidar=T).uv - uv_true,
                                                  axis=1))
@@ -141,7 +143,8 @@ def main() -> int:
                 reproj = f"{f(rep):8.2f}" if len(rep) else ""
                 print(f"{label[:14] + ' ' + stat:<22}" +
                       "".join(f"{v:8.3f}" for v in f(e, axis=0)) + "   " + reproj)
-        worse = a[:, 5] - b[:, 5] > np.array(r["sigma_z"])
+        # A run that ends at its bound is not beyond it: allow for rounding.
+        worse = a[:, 5] - b[:, 5] > np.array(r["sigma_z"]) * (1 + 1e-4)
         print(f"{'':<22}t_z worse than its start by more than its 1-sigma (median "
               f"{np.median(r['sigma_z']):.2f} cm per px) in {worse.mean():.0%} of "
               f"{len(a)} runs; time: samples {np.median(r['samples_s']):.2f} s + refine "
