@@ -337,7 +337,11 @@ class RefineParams(Params):
     max_trans_m: float = _f(0.3, "m", "trust region of the translation correction")
     min_shift_px: float = _f(0.5, "px", "directions moving no point by this much per "
                              "0.1 deg / 2 cm step are reported weak (unobservable)")
-    weak_max: float | None = _f(1.0, "steps", "the correction moves at most this many "
+    # 5 steps = 10 cm / 0.5 deg: how far a coarse calibration may be off along a direction
+    # the data cannot see (the accuracy bench starts up to 10 cm away). 1 step kept the
+    # truth out of reach from such starts (held-out reprojection p90 3.25 px against 2.73;
+    # tests/bench/calibration_accuracy.py, chapter 05 section 10).
+    weak_max: float | None = _f(5.0, "steps", "the correction moves at most this many "
                                 "0.1 deg / 2 cm steps along each weak direction (0: kept at "
                                 "T_init; None: unbounded)")
     tz_sigmas: float | None = _f(1.0, "sigma", "the translation along the optical axis moves "
@@ -349,6 +353,9 @@ class RefineParams(Params):
     trim_px: float | None = _f(10.0, "px", "a second pass leaves out the obstacle points "
                                "farther than this from their mask after the first (None: one "
                                "pass)")
+    trim_rounds: int = _f(2, "", "trimming passes at most, each at half the previous "
+                          "threshold (10 then 5 px): a first pass bends towards mis-paired "
+                          "points, so they end nearer their mask than they lie at the truth")
     edge_scale: float = _f(8.0, "px", "the road-edge term's robust scale: an edge point "
                            "farther than this from the road boundary pulls less and less")
     seed: int = _f(0, "", "seed of the minibatch order")
@@ -359,10 +366,13 @@ class RefineParams(Params):
                    "(union, the paper's literal form)", choices=("instance", "union"))
     ambiguity_px: float = _f(25.0, "px", "samples: keep a point only when its nearest "
                              "obstacle is this much closer than the second nearest")
-    min_points: int = _f(1, "", "samples with fewer points are left out")
+    # A single return cannot be told from a false breakpoint: on 16 course sequences
+    # (coarse start) 8 of the 18 one-point samples lay on no obstacle, 1 of the 70 larger
+    # ones (chapter 05 section 10).
+    min_points: int = _f(2, "", "samples with fewer points are left out")
 
     def validate(self) -> None:
-        self._positive("radius_px", "min_points")
+        self._positive("radius_px", "min_points", "trim_rounds")
         self._positive("beta", "huber", "slack_beta", "lr_rot", "lr_trans", "max_iters",
                        "patience", "min_lr_factor", "eval_every", "max_rot_deg",
                        "max_trans_m", "min_shift_px")

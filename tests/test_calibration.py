@@ -193,8 +193,8 @@ def test_freezing_keeps_an_unobservable_roll_where_it_started():
     assert abs(roll - 1.0) < 0.05, roll
     free = refine_extrinsics(narrow, CAM, T0, max_iters=200, weak_max=None)
     assert any("unobservable (left free)" in f for f in free.flags)
-    bounded = refine_extrinsics(narrow, CAM, T0, max_iters=200)  # weak_max = 1 step
-    assert any("unobservable (within 1 steps of T_init)" in f for f in bounded.flags)
+    bounded = refine_extrinsics(narrow, CAM, T0, max_iters=200)  # weak_max = 5 steps
+    assert any("unobservable (within 5 steps of T_init)" in f for f in bounded.flags)
 
 
 def test_a_single_point_leaves_four_directions_unobservable():

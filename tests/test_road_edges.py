@@ -289,3 +289,32 @@ def test_six_axes_within_the_targets_on_generated_frames():
     assert med[:3].max() <= 0.1 and med[3:5].max() <= 2.0, np.round(errs, 3)
     assert all(z_ok)
     assert med_paper[2] > 2 * med[2], (med_paper, med)
+
+
+def test_the_bounds_projection_is_exact_when_the_weak_direction_is_nearly_t_z():
+    """On the course data the weak direction is mostly t_z (-0.95 t_z + 0.25 roll +
+    0.17 x), nearly parallel to the t_z bound's normal. Projecting onto one bound after the
+    other then zigzags: 50 rounds left a third of the iterates outside, which were never
+    candidates, and the refinement stalled (yaw 1.3 deg, t_x 18 cm off on one sequence).
+    The projection must land inside and be the nearest feasible point (checked against
+    SLSQP on the exact, nonlinear t_z constraint)."""
+    from scipy.optimize import minimize
+
+    from smallobs_lite.extrinsics.refine import _Bounds
+
+    w = np.array([0.17, -0.05, -0.95, -0.03, -0.01, 0.25])
+    scale = np.array([0.02] * 3 + [np.radians(0.1)] * 3)
+    b = _Bounds((w / np.linalg.norm(w))[:, None], 1.0, scale, 0.0146,
+                np.array([-0.049, -0.338, -0.309]), np.radians(5.0), 0.3)
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        xi = np.r_[rng.normal(0, 0.05, 3), rng.normal(0, 0.02, 3)]
+        got, ok = b.project(xi)
+        assert ok and b.inside(got)
+        a0 = xi / scale
+        cons = [{"type": "ineq", "fun": lambda a: 1.0 - np.abs(b.weak.T @ a)},
+                {"type": "ineq", "fun": lambda a: 0.0146 - abs(b.tz_move(a * scale))}]
+        ref = minimize(lambda a, a0=a0: np.sum((a - a0) ** 2), np.zeros(6), constraints=cons,
+                       method="SLSQP", options={"ftol": 1e-12, "maxiter": 500})
+        if b.inside(ref.x * scale):
+            assert np.sum((got / scale - a0) ** 2) <= ref.fun + 1e-6, (got, ref.x)

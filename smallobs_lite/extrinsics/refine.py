@@ -30,6 +30,7 @@ Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -530,6 +531,9 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         are taken for mis-paired (a detector segment near a different obstacle at the
         coarse start) and a second pass runs without them, from ``T_init`` again, so that
         every bound and the never-worse rule still refer to ``T_init``. None: one pass.
+    trim_rounds : at most this many trimming passes, each at half the previous threshold
+        (10, then 5 px): the first pass bends towards the mis-paired points, so after it
+        they lie nearer their mask than they do at the truth.
     tz_sigmas : the camera-frame translation along the optical axis (t_z) moves at most
         this many of its observability 1-sigma (per px of noise, ``observability.sigma``)
         from ``T_init``, so that it never ends farther from the truth than the start by
@@ -547,7 +551,7 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
     trimming pass, the objective of the points kept), never moves along a weak direction
     by more than ``weak_max`` steps (``weak_steps``) nor t_z by more than ``tz_bound_m``,
     and stays in the trust region: only iterates inside every bound are candidates.
-    ``iterations`` and ``seconds`` count both passes; ``history`` is the last pass's.
+    ``iterations`` and ``seconds`` count every pass; ``history`` is the last pass's.
     ``flags`` lists skipped samples and weak directions (e.g. collinear points:
     translation along their line cannot be recovered); ``observability`` is the analysis
     at ``T_init``.
@@ -574,17 +578,24 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
     res = _refine(good, calib, T0, p, obj, list(flags))
     if p.trim_px is None:
         return res
-    kept, dropped = _trim(good, calib, res.T, p.trim_px)
-    if not dropped or not kept:
-        return res
-    first = res
     n_pts = sum(len(s.points) for s in good if s.kind != "edge")
-    res = _refine(kept, calib, T0, p, obj, flags + [
-        f"trimmed: {dropped} of {n_pts} obstacle points lay more than {p.trim_px:g} px from "
-        f"their mask after a first pass (loss {first.final_loss:.2f} px) and were left out "
-        "of the second"])
-    res.iterations += first.iterations
-    res.seconds += first.seconds
+    kept, notes, iterations, seconds, passes = good, [], res.iterations, res.seconds, 1
+    for k in range(p.trim_rounds):
+        limit = p.trim_px / 2 ** k
+        trimmed, dropped = _trim(kept, calib, res.T, limit)
+        if not trimmed:
+            break
+        if not dropped:  # the same result: try the next, tighter threshold on it
+            continue
+        kept = trimmed
+        notes.append(f"trimmed: {dropped} of {n_pts} obstacle points lay more than {limit:g} "
+                     f"px from their mask after pass {passes} (loss {res.final_loss:.2f} px) "
+                     f"and were left out of pass {passes + 1}")
+        res = _refine(kept, calib, T0, p, obj, flags + notes)
+        passes += 1
+        iterations += res.iterations
+        seconds += res.seconds
+    res.iterations, res.seconds = iterations, seconds
     return res
 
 
@@ -640,25 +651,79 @@ class _Bounds:
                     and np.linalg.norm(xi[3:]) <= self.max_rot + self.tol
                     and np.linalg.norm(xi[:3]) <= self.max_trans + self.tol)
 
-    def project(self, xi, rounds: int = 50) -> tuple[np.ndarray, bool]:
-        """xi moved into the set by alternating projections, and whether it got there."""
+    def _tz_gradient(self, xi) -> np.ndarray:
+        """d t_z / d xi at xi: 1 along nu_z, numerically along omega (R(omega) t0)."""
+        g = np.zeros(6)
+        g[2] = 1.0
+        for k in range(3, 6):
+            h = np.zeros(6)
+            h[k] = 1e-6
+            g[k] = (self.tz_move(xi + h) - self.tz_move(xi - h)) / 2e-6
+        return g
+
+    def _slabs(self, xi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows C (scaled units) and limits lo <= C a <= hi of the linear bounds: each weak
+        direction, and t_z linearised at xi (exact in nu, first order in omega)."""
+        rows, lo, hi = [], [], []
+        for w in self.weak.T:
+            rows.append(w)
+            lo.append(-self.weak_max)
+            hi.append(self.weak_max)
+        if self.tz_bound is not None:
+            g = self._tz_gradient(xi)
+            off = self.tz_move(xi) - g @ xi
+            rows.append(g * self.scale)
+            lo.append(-self.tz_bound - off)
+            hi.append(self.tz_bound - off)
+        return np.array(rows).reshape(-1, 6), np.array(lo), np.array(hi)
+
+    @staticmethod
+    def _nearest(a0, C, lo, hi) -> np.ndarray:
+        """The point of {a : lo <= C a <= hi} nearest to a0 (Euclidean): the best of the
+        KKT candidates of every active set (a handful of rows: weak directions + t_z)."""
+        best, best_d = np.zeros_like(a0), np.inf  # 0 (the start) is always feasible
+        for sides in itertools.product((0, -1, 1), repeat=len(C)):
+            act = [j for j, sd in enumerate(sides) if sd]
+            a = a0
+            if act:
+                A = C[act]
+                d = np.array([lo[j] if sides[j] < 0 else hi[j] for j in act])
+                a = a0 - A.T @ (np.linalg.pinv(A @ A.T) @ (A @ a0 - d))
+            v = C @ a
+            if (v >= lo - 1e-9).all() and (v <= hi + 1e-9).all():
+                dist = float(np.sum((a - a0) ** 2))
+                if dist < best_d:
+                    best, best_d = a, dist
+        return best
+
+    def project(self, xi, rounds: int = 4) -> tuple[np.ndarray, bool]:
+        """xi moved into the set, and whether it got there.
+
+        The linear bounds are met together by an exact projection (the weak directions and
+        t_z are nearly parallel: projecting onto one after the other zigzags and need not
+        arrive), t_z re-linearised ``rounds`` times; then one factor for all of xi meets the
+        trust region (it keeps every slab, which holds 0); a last shrink towards 0 absorbs
+        what the linearisation missed.
+        """
         xi = np.array(xi, np.float64)
+        if self.inside(xi):
+            return xi, True
+        a0, x = xi / self.scale, xi.copy()
         for _ in range(rounds):
-            if self.weak.shape[1]:
-                a = xi / self.scale
-                c = self.weak.T @ a
-                xi = (a - self.weak @ (c - np.clip(c, -self.weak_max, self.weak_max))) * \
-                    self.scale
-            if self.tz_bound is not None:  # nu_z shifts t_z one for one
-                d = self.tz_move(xi) - xi[2]
-                xi[2] = np.clip(xi[2], -self.tz_bound - d, self.tz_bound - d)
-            # One factor for all of xi keeps every slab, which holds 0.
-            f = min(1.0, self.max_rot / max(np.linalg.norm(xi[3:]), 1e-300),
-                    self.max_trans / max(np.linalg.norm(xi[:3]), 1e-300))
-            xi *= f
-            if self.inside(xi):
-                return xi, True
-        return xi, self.inside(xi)
+            C, lo, hi = self._slabs(x)
+            if not len(C):
+                break
+            x = self._nearest(a0, C, lo, hi) * self.scale
+        f = min(1.0, self.max_rot / max(np.linalg.norm(x[3:]), 1e-300),
+                self.max_trans / max(np.linalg.norm(x[:3]), 1e-300))
+        x = x * f
+        if not self.inside(x):  # the start is inside: bisect on the segment towards it
+            t_in, t_out = 0.0, 1.0
+            for _ in range(40):
+                t = 0.5 * (t_in + t_out)
+                t_in, t_out = (t, t_out) if self.inside(t * x) else (t_in, t)
+            x = t_in * x
+        return x, self.inside(x)
 
 
 def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> RefineResult:

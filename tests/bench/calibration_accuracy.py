@@ -2,7 +2,9 @@
 
 For each sequence: start from its coarse extrinsics and from N random perturbations of the
 true ones (up to 2 deg and 10 cm), refine on its first F frames, and report per variant
-(the paper's loss alone, and with the road-edge term, :mod:`smallobs_lite.extrinsics.edges`)
+(by default the paper's loss alone — no road-edge term, no bounds, no trimming, every
+sample the detector pairs — and the package's defaults, with the road-edge term of
+:mod:`smallobs_lite.extrinsics.edges`, the bounds, the trimming and two points per sample)
 
 * the error per axis of the camera frame (pitch, yaw, roll [deg]; x, y, z [cm]): median
   and 90th percentile over runs, before and after, because the axes are not equally
@@ -17,9 +19,11 @@ true ones (up to 2 deg and 10 cm), refine on its first F frames, and report per 
 Points come from the breakpoint detector (the paper's selection); ``--select truth`` uses
 the synthetic per-point labels instead (an upper bound).
 
-    python tests/bench/calibration_accuracy.py [--root DATA] [--trials 20] [--frames 20]
+    python tests/bench/calibration_accuracy.py [--root DATA] [--split val] [--trials 20]
 
-Default data: the course set (``smallobs_lite.synth.course_data()``, training split).
+Default data: the course set (``smallobs_lite.synth.course_data()``, training split). The
+defaults of :class:`~smallobs_lite.params.RefineParams` were chosen on the training split
+(``--trials 6``); ``--split val`` measures them on sequences they were not chosen on.
 """
 
 from __future__ import annotations
@@ -44,6 +48,10 @@ from smallobs_lite.geometry import project
 from smallobs_lite.params import RefineParams
 
 AXES = ("pitch", "yaw", "roll", "x cm", "y cm", "z cm")
+#: RefineParams fields that change which samples make_samples returns
+SAMPLE_FIELDS = ("radius_px", "min_points", "pair", "ambiguity_px")
+#: the paper's loss alone, every sample the detector pairs
+PAPER = "paper:edge=0,weak_max=none,tz_sigmas=none,trim_px=none,min_points=1"
 
 FRESH = """
 import time, warnings, sys
@@ -79,9 +87,10 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=20, help="frames per sequence (first N)")
     ap.add_argument("--sequences", type=int, default=4, help="sequences at most")
     ap.add_argument("--select", default="detector", choices=["detector", "truth"])
-    ap.add_argument("--variants", default="paper:edge=0;road edges:",
+    ap.add_argument("--variants", default=PAPER + ";road edges:",
                     help="name:field=value,...;... RefineParams per variant (default: the "
-                    "paper's loss, and the package's defaults with the road-edge term)")
+                    "paper's loss alone — no edge term, bounds, trimming or sample "
+                    "filter — and the package's defaults with the road-edge term)")
     ap.add_argument("--json", default=None, help="also write the raw results here")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
@@ -106,13 +115,17 @@ def main() -> int:
         starts = [c.T_cam_lidar_coarse] + [perturb(c.T_cam_lidar, rng) for _ in
                                            range(args.trials)]
         for T0 in starts:
-            t0 = time.perf_counter()
-            # One set of samples for every variant: a variant with edge = 0 ignores the
-            # road-edge samples.
-            samples = make_samples(seq, frames=frames, select=args.select, T_init=T0,
-                                   edge=1.0)
-            t_samples = time.perf_counter() - t0
+            # One set of samples per sample selection (SAMPLE_FIELDS), shared by the
+            # variants that select alike: a variant with edge = 0 ignores the road edges.
+            made = {}
             for name, p in variants.items():
+                key = tuple(getattr(p, f) for f in SAMPLE_FIELDS)
+                if key not in made:
+                    t0 = time.perf_counter()
+                    made[key] = (make_samples(seq, frames=frames, select=args.select,
+                                              T_init=T0, params=p, edge=1.0),
+                                 time.perf_counter() - t0)
+                samples, t_samples = made[key]
                 r = rows[name]
                 res = refine_extrinsics(samples, c, T0, p)
                 r["samples_s"].append(t_samples)
@@ -122,8 +135,8 @@ def main() -> int:
                 # the 1-sigma of t_z = (R t0 + nu)_z, what the bound tz_sigmas refers to
                 r["sigma_z"].append(100 * res.observability.sigma_of(
                     [0.0, 0.0, 1.0, T0[1, 3], -T0[0, 3], 0.0]))
-                for key, T in (("rep_b", T0), ("rep_a", res.T)):
-                    r[key].append(np.linalg.norm(project(HP, c, T_cam_lidar=T).uv - uv_true,
+                for rk, T in (("rep_b", T0), ("rep_a", res.T)):
+                    r[rk].append(np.linalg.norm(project(HP, c, T_cam_lidar=T).uv - uv_true,
                                                  axis=1))
         print(f"{seq.name}: done", flush=True)
     fresh = subprocess.run([sys.executable, "-c", FRESH, str(paths[0]), str(args.frames)],
