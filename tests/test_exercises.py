@@ -150,11 +150,13 @@ def test_all_lists_the_checkers_and_nothing_unknown():
     assert len(ex.__all__) == len(set(ex.__all__))
 
 
-def test_two_exercises_per_chapter_02_to_06():
+def test_two_exercises_per_chapter_02_to_06_and_the_metric_in_07():
     for stem in ("02_breakpoint_geometry", "03_confidence_maps", "04_temporal_matching",
                  "05_hausdorff_calibration", "06_training_a_4_channel_segmenter"):
         assert len(ex.exercise_names(stem)) >= 2, stem
         assert (REPO_ROOT / "notebooks" / f"{stem}.ipynb").is_file()
+    # IDR is defined in chapter 07: its exercise sits there, not before it
+    assert ex.exercise_names("07_evaluation_and_ablations") == ["instance_detection_rate"]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -372,3 +374,83 @@ def test_student_copy_bad_inputs_leave_nothing(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["nbs"]  # no temporary folder left
     with pytest.raises(ValueError, match="must not be the notebooks folder"):
         ex.student_copy(src / "inner", src)
+
+
+def test_hint_and_solution_show_once_as_a_cells_last_value(capsys):
+    """``hint(NAME)`` as the last line of a cell prints the text once: the returned string
+    gives the notebook nothing more to show (no second, escaped Out[] repr)."""
+    from IPython.core.interactiveshell import InteractiveShell
+
+    fmt = InteractiveShell.instance().display_formatter
+    for value in (ex.hint("predict_range"), ex.solution("rodrigues")):
+        assert isinstance(value, str)
+        data, _ = fmt.format(value)
+        assert not data, data
+    out = capsys.readouterr().out
+    assert out.count("sinusoid") == 1 and out.count("def rodrigues") == 1
+    assert fmt.format("a plain string")[0]  # what the notebook would have shown again
+
+
+def test_widen_weight_textbook_answers_pass_and_mistakes_are_named():
+    """Zeros for the new fourth input channel, appended after R, G, B: numpy or torch."""
+    import torch
+
+    def with_numpy(w_rgb):
+        w = np.asarray(w_rgb)
+        out = np.zeros((w.shape[0], 4) + w.shape[2:], w.dtype)
+        out[:, :3] = w
+        return out
+
+    def with_torch(w_rgb):
+        w = torch.as_tensor(w_rgb)
+        return torch.cat([w, torch.zeros_like(w[:, :1])], dim=1)
+
+    assert ex.check_widen_weight(with_numpy).status == "correct"
+    assert ex.check_widen_weight(with_torch).status == "correct"
+
+    def mean_init(w_rgb):
+        w = np.asarray(w_rgb)
+        return np.concatenate([w, w.mean(axis=1, keepdims=True)], axis=1)
+
+    def zeros_first(w_rgb):
+        w = np.asarray(w_rgb)
+        return np.concatenate([np.zeros_like(w[:, :1]), w], axis=1)
+
+    def random_init(w_rgb):
+        w = np.asarray(w_rgb)
+        return np.concatenate([w, np.random.default_rng(0).normal(size=w[:, :1].shape)], 1)
+
+    r = ex.check_widen_weight(mean_init)
+    assert r.status == "wrong" and "start it at zero" in r.message
+    r = ex.check_widen_weight(zeros_first)
+    assert r.status == "wrong" and "channels 0-2" in r.message
+    assert ex.check_widen_weight(random_init).status == "wrong"
+    # the package's own widen_first_conv does the same on a network
+    from smallobs_lite.segmenter.model import CompactSegmenter, widen_first_conv
+
+    net3 = CompactSegmenter(3)
+    w3 = net3.first_conv.weight.detach().numpy()
+    w4 = widen_first_conv(net3).first_conv.weight.detach().numpy()
+    np.testing.assert_array_equal(ex.widen_weight(w3), w4)
+
+
+def test_a_splat_cut_at_three_sigma_as_the_chapter_writes_it_passes():
+    """Chapter 03's C(q) is evaluated in the +-3 sigma patch of each anchor and 0 beyond."""
+    def cut(u, v, width, height, sigma=5.0):
+        out = np.zeros((height, width), np.float32)
+        h = int(np.ceil(3 * sigma))
+        for uu, vv in zip(u, v, strict=True):
+            r0, r1 = max(vv - h, 0), min(vv + h + 1, height)
+            c0, c1 = max(uu - h, 0), min(uu + h + 1, width)
+            rr, cc = np.mgrid[r0:r1, c0:c1]
+            g = np.exp(-((rr - vv) ** 2 + (cc - uu) ** 2) / (2 * sigma**2))
+            out[r0:r1, c0:c1] = np.maximum(out[r0:r1, c0:c1], g)
+        return out
+
+    assert ex.check_gaussian_splat(cut).status == "correct"
+
+    def too_narrow(u, v, width, height, sigma=5.0):  # cut at 1 sigma: wrong
+        m = cut(u, v, width, height, sigma)
+        return np.where(m < np.exp(-0.5), 0, m).astype(np.float32)
+
+    assert ex.check_gaussian_splat(too_narrow).status == "wrong"

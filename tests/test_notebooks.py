@@ -6,6 +6,7 @@ an import that only works from the repository root fails here.
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from pathlib import Path
@@ -35,6 +36,12 @@ def test_committed_without_outputs(path):
     dirty = [i for i, c in enumerate(nb.cells)
              if c.cell_type == "code" and (c.get("outputs") or c.get("execution_count"))]
     assert not dirty, f"{path.name}: cells {dirty} have outputs; clear them before committing"
+    # nbformat 4.5 cells carry an id; a cell without one is invalid (nbformat warns and
+    # will refuse), and JupyterLab re-writes the whole file on first save.
+    nbformat.validate(nb)
+    raw = json.loads(path.read_text(encoding="utf-8"))  # nbformat.read adds missing ids
+    missing = [i for i, c in enumerate(raw["cells"]) if not c.get("id")]
+    assert not missing, f"{path.name}: cells {missing} have no id"
 
 
 @pytest.mark.notebook

@@ -113,9 +113,13 @@ def test_a_cloud_stored_firing_by_firing_falls_back_to_the_table(tmp_path):
     ring, why = rings_from_scan_order(fr.points)
     assert ring is None and "not stored laser by laser" in why
     root = export_kitti_frame(fr, seq.calibration, tmp_path / "kitti")
-    with pytest.warns(UserWarning, match="rings from the elevation table"):
+    with pytest.warns(UserWarning, match="rings from the elevations_deg given") as got:
         pts = read_kitti_velodyne(root / "velodyne" / "000000.bin", VLP16_ELEVATIONS_DEG)
+    # the table was passed: the warning must not ask for it
+    assert not any("pass the sensor's elevations_deg" in str(w.message) for w in got)
     np.testing.assert_array_equal(pts[:, 4], fr.points[:, 4])
+    with pytest.warns(UserWarning, match="nominal HDL-64E table.*pass the sensor's"):
+        read_kitti_velodyne(root / "velodyne" / "000000.bin")
     with pytest.raises(ValueError, match="rings='order'.*not stored laser by laser"):
         read_kitti_velodyne(root / "velodyne" / "000000.bin", rings="order")
 
@@ -267,7 +271,7 @@ def test_frame_command_on_a_pcd_and_a_kitti_fixture(tmp_path, capsys):
     assert rec2["diagnostics"]["sensor_height_m"] == pytest.approx(1.73, abs=0.05)
     root = export_kitti_frame(fr, seq.calibration, tmp_path / "kitti_frame")
     out3 = tmp_path / "report_kitti_frame"
-    with pytest.warns(UserWarning, match="elevation table"):
+    with pytest.warns(UserWarning, match="rings from the elevations_deg given"):
         assert main(["frame", str(root), "--elevations", "vlp16", "--out", str(out3)]) == 0
     assert (out3 / "overlay.png").is_file()
     assert main(["frame", str(tmp_path / "nothing.pcd"), "--out", str(tmp_path / "o")]) == 2

@@ -60,17 +60,23 @@ def test_temporal_explorer_sliders():
 
 
 def test_temporal_threshold_changes_what_is_accepted_on_the_chapter_frame():
-    """Chapter 04 opens the explorer on frame 10 of this sequence, where the current scan
-    detects nothing: moving the acceptance score changes what is pasted."""
+    """Chapter 04 opens the explorer on frame 6 of this sequence and reads it: at 0.90 one
+    match accepted and one skipped (map strong), 0.85 two, 0.80 three, 0.70 four, 0.95
+    none. Moving the acceptance score changes what is pasted."""
     from smallobs_lite.course.widgets import TemporalExplorer
 
     seq = sample_sequence("test", 0)
-    ex = TemporalExplorer(seq, 10)
+    ex = TemporalExplorer(seq, 6)
     ex.show()
-    ex.sliders["threshold"].value = 0.5
-    accepted, mass, first = ex.counts["accepted"], float(ex.aggregated.sum()), ex._image.value
-    ex.sliders["threshold"].value = 0.93
-    assert ex.counts["accepted"] < accepted
+    got = {}
+    for th in (0.70, 0.80, 0.85, 0.90, 0.95):
+        ex.sliders["threshold"].value = th
+        got[th] = ex.counts["accepted"]
+        if th == 0.90:
+            assert ex.counts["current map strong"] == 1 and len(ex.matches) == 7
+        if th == 0.70:
+            mass, first = float(ex.aggregated.sum()), ex._image.value
+    assert got == {0.70: 4, 0.80: 3, 0.85: 2, 0.90: 1, 0.95: 0}, got
     assert float(ex.aggregated.sum()) < mass and ex._image.value != first
     assert ex.counts["score too low"] > 0
 

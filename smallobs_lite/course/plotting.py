@@ -157,7 +157,23 @@ def birds_eye(points: np.ndarray, point_labels: np.ndarray | None = None, extent
     if calib is not None:
         half = np.arctan2(calib.width / 2, calib.fx)
         for s in (-1, 1):
-            ax.plot([0, -s * extent * np.tan(half)], [0, extent], "w--", lw=0.8)
+            ax.plot([0, -s * extent * np.tan(half)], [0, extent], "w--", lw=0.8,
+                    label="camera field of view" if s == 1 else None)
+    if point_labels is not None or calib is not None:
+        from matplotlib.lines import Line2D
+
+        handles = [] if point_labels is None else [
+            Line2D([], [], ls="", marker="o", ms=5, mfc=LABEL_COLOURS[0], mec="none",
+                   label="off-road"),
+            Line2D([], [], ls="", marker="o", ms=5, mfc=LABEL_COLOURS[1], mec="none",
+                   label="road"),
+            Line2D([], [], ls="", marker="o", ms=6, mfc=LABEL_COLOURS[2], mec="k",
+                   label="small obstacle (outlined)")]
+        if calib is not None:
+            handles.append(Line2D([], [], ls="--", color="w", lw=0.8,
+                                  label="camera field of view"))
+        ax.legend(handles=handles, loc="lower right", fontsize=8, facecolor="0.3",
+                  labelcolor="w", framealpha=0.8)
     ax.set_facecolor("0.1")
     ax.set_aspect("equal")
     ax.set_xlim(-extent, extent)

@@ -220,8 +220,17 @@ class BreakpointExplorer(_FigureWidget):
         ax_i.set_xlim(0, self.calib.width)
         ax_i.set_ylim(self.calib.height, 0)
         ax_i.axis("off")
-        self._im = ax_c.imshow(downscale_max(self.cmap, 2), cmap="magma", vmin=0, vmax=1,
-                               extent=extent, interpolation="nearest")
+        # The map over the image with the obstacles outlined, as in chapter 03's figures:
+        # on black, a few anchors in 1280 x 720 pixels are invisible.
+        from .plotting import outline_obstacles, overlay_rgba
+
+        ax_c.imshow(self.frame.image[::2, ::2], extent=extent, interpolation="nearest")
+        self._im = ax_c.imshow(overlay_rgba(downscale_max(self.cmap, 2)), extent=extent,
+                               interpolation="nearest")
+        if self.frame.label is not None:
+            outline_obstacles(ax_c, self.frame.label, lw=0.8)
+        ax_c.set_xlim(0, self.calib.width)
+        ax_c.set_ylim(self.calib.height, 0)
         ax_c.axis("off")
         self._ax_p, self._ax_i, self._ax_c = ax_p, ax_i, ax_c
         self._fig = fig
@@ -256,7 +265,9 @@ class BreakpointExplorer(_FigureWidget):
         self._scat.set_offsets(self.segment_uv if len(self.segment_uv) else np.zeros((0, 2)))
         self._ax_i.set_title(f"{len(self.segment_uv)} obstacle points in the image "
                              f"({p['extrinsics']} extrinsics)")
-        self._im.set_data(downscale_max(self.cmap, 2))
+        from .plotting import overlay_rgba
+
+        self._im.set_data(overlay_rgba(downscale_max(self.cmap, 2)))
         self._ax_c.set_title(f"confidence map, sigma {p['sigma']:.1f} px")
 
     def show(self):

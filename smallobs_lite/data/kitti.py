@@ -106,8 +106,10 @@ def read_kitti_velodyne(path, elevations_deg=None, rings: str = "auto",
             if ring is None and rings == "order":
                 raise ValueError(f"{path}: rings='order': {why}")
             if ring is None:
-                warnings.warn(f"{path}: rings from the elevation table ({why}); pass the "
-                              "sensor's elevations_deg for better rings", stacklevel=2)
+                table = "the elevations_deg given" if elevations_deg is not None else \
+                    "the nominal HDL-64E table (pass the sensor's elevations_deg for " \
+                    "better rings)"
+                warnings.warn(f"{path}: rings from {table}: {why}", stacklevel=2)
         if ring is None:
             # The nominal table is off by a few tenths of a degree per unit by design:
             # only a gross mismatch (another sensor altogether) should warn.

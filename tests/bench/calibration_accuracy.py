@@ -23,7 +23,9 @@ the synthetic per-point labels instead (an upper bound).
 
 Default data: the course set (``smallobs_lite.synth.course_data()``, training split). The
 defaults of :class:`~smallobs_lite.params.RefineParams` were chosen on the training split
-(``--trials 6``); ``--split val`` measures them on sequences they were not chosen on.
+(``weak_max``) and by diagnosing failed runs of the validation split (``min_points``,
+``trim_rounds``), ``--trials 6``; ``--split test`` measures them on sequences they were not
+chosen on.
 """
 
 from __future__ import annotations

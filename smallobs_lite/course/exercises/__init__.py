@@ -1,4 +1,4 @@
-"""Exercises with checkers for notebooks 02–06.
+"""Exercises with checkers for notebooks 02–07.
 
 Each exercise asks for one small function of the method. A notebook cell holds the
 learner's function (a stub raising ``NotImplementedError`` in the student copy), the next
@@ -26,16 +26,17 @@ The package, one module per job:
 ``ch03_maps``          ``gaussian_splat``, ``project_pinhole``
 ``ch04_temporal``      ``ncc``, ``accept_match``
 ``ch05_extrinsics``    ``rodrigues``, ``directed_hausdorff_px``
-``ch06_segmenter``     ``instance_detection_rate``, ``class_weights``
+``ch06_segmenter``     ``widen_weight``, ``class_weights``
+``ch07_metrics``       ``instance_detection_rate``
 ``student``            ``student_notebook``, ``student_copy``
 
 A chapter module holds its exercises' reference solutions, typical mistakes and test
-cases, registers them (importing this package imports the chapters in order, 02 to 06)
+cases, registers them (importing this package imports the chapters in order, 02 to 07)
 and defines one explicit ``check_<name>`` function per exercise. A new exercise needs
 its ``register(Exercise(...))`` call and its ``check_<name>`` in the chapter module, and
 the checker listed below and in ``__all__``.
 
-Explained in the exercise sections of notebooks 02–06 (see ``notebooks/README.md``).
+Explained in the exercise sections of notebooks 02–07 (see ``notebooks/README.md``).
 """
 
 from __future__ import annotations
@@ -62,13 +63,16 @@ from .ch05_extrinsics import _MASK as _MASK
 from .ch05_extrinsics import check_directed_hausdorff_px, check_rodrigues
 from .ch05_extrinsics import directed_hausdorff_px as directed_hausdorff_px
 from .ch05_extrinsics import rodrigues as rodrigues
-from .ch06_segmenter import _LABEL as _LABEL
-from .ch06_segmenter import _LABEL_EDGE as _LABEL_EDGE
-from .ch06_segmenter import _PRED as _PRED
-from .ch06_segmenter import _PRED_EDGE as _PRED_EDGE
-from .ch06_segmenter import check_class_weights, check_instance_detection_rate
+from .ch06_segmenter import _W_SMALL as _W_SMALL
+from .ch06_segmenter import check_class_weights, check_widen_weight
 from .ch06_segmenter import class_weights as class_weights
-from .ch06_segmenter import instance_detection_rate as instance_detection_rate
+from .ch06_segmenter import widen_weight as widen_weight
+from .ch07_metrics import _LABEL as _LABEL
+from .ch07_metrics import _LABEL_EDGE as _LABEL_EDGE
+from .ch07_metrics import _PRED as _PRED
+from .ch07_metrics import _PRED_EDGE as _PRED_EDGE
+from .ch07_metrics import check_instance_detection_rate
+from .ch07_metrics import instance_detection_rate as instance_detection_rate
 from .core import CORRECT as CORRECT
 from .core import EXERCISES, CheckResult, check, exercise_names, hint, solution, stub
 from .core import NOT_ATTEMPTED as NOT_ATTEMPTED
@@ -86,5 +90,5 @@ __all__ = [
     "check_gaussian_splat", "check_project_pinhole",
     "check_ncc", "check_accept_match",
     "check_rodrigues", "check_directed_hausdorff_px",
-    "check_instance_detection_rate", "check_class_weights",
+    "check_widen_weight", "check_class_weights", "check_instance_detection_rate",
 ]

@@ -89,6 +89,16 @@ def _swapped_in_signs(d, theta, d_th=0.4):
     return G
 
 
+def _no_infinity_in_signs(d, theta, d_th=0.4):
+    d = np.asarray(d, dtype=np.float64)
+    G = np.zeros(d.shape, dtype=np.int8)
+    if d.size >= 3:
+        diff = d[2:] - _no_infinity(d[:-2], d[1:-1], theta)
+        brk = np.abs(diff) >= d_th
+        G[2:][brk] = np.sign(diff[brk])
+    return G
+
+
 def _strict_threshold(d, theta, d_th=0.4):
     d = np.asarray(d, dtype=np.float64)
     G = np.zeros(d.shape, dtype=np.int8)
@@ -158,8 +168,13 @@ register(Exercise(
      ("a box in front of a wall", (_box_profile(), np.radians(0.2))),
      ("a box with a larger threshold", (_box_profile(), np.radians(0.2), 2.0)),
      ("a ring of two returns", (np.array([5.0, 5.0]), np.radians(0.2))),
-     ("a deviation of exactly d_th (the boundary is a breakpoint)", (_STEPS, 0.0, 0.5))],
+     ("a deviation of exactly d_th (the boundary is a breakpoint)", (_STEPS, 0.0, 0.5)),
+     ("a line that never meets the next ray (d_p = +inf)",
+      (np.array([2.0, 4.5, 3.0, 3.0]), 0.35))],
     [(_reversed_signs, "sign of G reversed: G is -1 where the surface comes closer"),
      (_flag_at_i, "the flag is placed on the first return of the triple, not the third"),
      (_swapped_in_signs, "the prediction uses d_i and d_next swapped"),
-     (_strict_threshold, "uses > where the rule is >= (the boundary case counts)")]))
+     (_strict_threshold, "uses > where the rule is >= (the boundary case counts)"),
+     (_no_infinity_in_signs, "where the prediction's denominator is <= 0 the line never "
+                             "meets the next ray: d_p is +inf, so any real return is "
+                             "closer and G is -1 (your predict_range must return +inf)")]))

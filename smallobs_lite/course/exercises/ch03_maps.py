@@ -55,6 +55,22 @@ def check_project_pinhole(fn) -> CheckResult:
 # ----------------------------------------------------------------- comparing outputs
 
 
+#: the Gaussian at 3 sigma: the chapter's C(q) may stop there (its +-3 sigma patch)
+_TAIL = float(np.exp(-4.5))
+
+
+def _same_splat(got, expected, rtol, atol) -> bool:
+    """Maps agree within 3 sigma of an anchor (where the reference exceeds e^-4.5), and
+    beyond it differ by at most that tail: a map cut at the +-3 sigma patch of the
+    chapter's equation is as right as an uncut one."""
+    g, e = np.asarray(got, dtype=np.float64), np.asarray(expected, dtype=np.float64)
+    if g.shape != e.shape:
+        return False
+    near = e >= _TAIL - 1e-9
+    return bool(np.allclose(g[near], e[near], rtol=rtol, atol=atol)
+                and np.all(np.abs(g[~near] - e[~near]) <= _TAIL + 1e-6))
+
+
 def _same_projection(got, expected, rtol, atol) -> bool:
     """(uv, valid) agree: the flags everywhere, uv only where ``expected`` flags valid
     (behind the camera the projection is meaningless, whatever a function returns)."""
@@ -88,6 +104,11 @@ def _transposed_splat(u, v, width, height, sigma=5.0):
 
 def _sigma_squared_missing_half(u, v, width, height, sigma=5.0):
     return gaussian_splat(u, v, width, height, sigma / np.sqrt(2.0))
+
+
+def _uv_swapped(xyz, K, T_cam_lidar):
+    uv, ok = project_pinhole(xyz, K, T_cam_lidar)
+    return uv[:, ::-1], ok
 
 
 def _no_division(xyz, K, T):
@@ -137,7 +158,7 @@ register(Exercise(
      (_transposed_splat, "rows and columns are swapped: u is the column, v the row"),
      (_sigma_squared_missing_half, "the falloff is exp(-r^2 / (2 sigma^2)): the factor 2 is "
                                    "missing")],
-    rtol=1e-5, atol=1e-6))
+    rtol=1e-5, atol=1e-6, compare=_same_splat))
 
 register(Exercise(
     "project_pinhole", "03_confidence_maps", "(xyz, K, T_cam_lidar)",
@@ -153,5 +174,7 @@ register(Exercise(
      ("a point beside the camera", (_PTS[4:5], _K, _T))],
     [(_no_division, "the perspective division by the depth z is missing"),
      (_inverse_extrinsics, "T_cam_lidar maps LiDAR points to the camera: do not invert it"),
-     (_all_valid, "points behind the camera (z <= 0) must be flagged invalid")],
+     (_all_valid, "points behind the camera (z <= 0) must be flagged invalid"),
+     (_uv_swapped, "u and v are swapped: u is the column (from x_cam), v the row (from "
+                   "y_cam)")],
     compare=_same_projection))

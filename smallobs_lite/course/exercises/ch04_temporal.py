@@ -62,6 +62,20 @@ def _flat_is_zero(patch, template):
     return 0.0 if np.isnan(s) else s
 
 
+def _strict_accept(scores, threshold=0.9):
+    s = np.asarray(scores, float)
+    if not np.isfinite(s).any():
+        return None
+    r, c = np.unravel_index(np.nanargmax(np.where(np.isfinite(s), s, np.nan)), s.shape)
+    return (int(r), int(c)) if s[r, c] > threshold else None
+
+
+def _argmax_with_nan(scores, threshold=0.9):
+    s = np.asarray(scores, float)
+    r, c = np.unravel_index(np.argmax(s), s.shape)
+    return (int(r), int(c)) if s[r, c] >= threshold else None
+
+
 def _accept_below(scores, threshold=0.9):
     s = np.asarray(scores, float)
     if not np.isfinite(s).any():
@@ -116,6 +130,12 @@ register(Exercise(
     [("a clear peak", (_SCORES, 0.9)),
      ("no score above the threshold", (_SCORES, 0.99)),
      ("all scores NaN", (np.full((3, 3), np.nan), 0.5)),
-     ("a NaN next to a peak", (np.array([[np.nan, 0.2], [0.95, 0.1]]), 0.9))],
+     ("a NaN next to a peak", (np.array([[np.nan, 0.2], [0.95, 0.1]]), 0.9)),
+     ("a best score exactly at the threshold (it is reached)",
+      (np.array([[0.1, 0.9], [0.3, 0.2]]), 0.9))],
     [(_accept_below, "a best score below the threshold must be refused (return None)"),
-     (_xy_order, "return (row, col), not (x, y)")]))
+     (_xy_order, "return (row, col), not (x, y)"),
+     (_strict_accept, "uses > where the rule is >=: a score equal to the threshold reaches "
+                      "it"),
+     (_argmax_with_nan, "np.argmax picks a NaN when there is one (NaN compares as the "
+                        "largest): mask the NaNs first, e.g. with np.nanargmax")]))

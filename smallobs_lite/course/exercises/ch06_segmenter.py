@@ -1,5 +1,5 @@
 """Exercises of ``notebooks/06_training_a_4_channel_segmenter.ipynb``:
-``instance_detection_rate`` and ``class_weights``.
+``widen_weight`` and ``class_weights``.
 """
 
 from __future__ import annotations
@@ -8,25 +8,18 @@ import numpy as np
 
 from .core import CheckResult, Exercise, check, register
 
-__all__ = ["instance_detection_rate", "class_weights",
-           "check_instance_detection_rate", "check_class_weights"]
+__all__ = ["widen_weight", "class_weights", "check_widen_weight", "check_class_weights"]
 
 # ----------------------------------------------------------------- reference solutions
 # Plain numpy, written to be read: ``solution(name)`` prints them.
 
 
-def instance_detection_rate(pred, label, min_overlap=0.2):
-    """Detected share of the obstacle instances (4-connected components of label == 2)
-    of one frame: an instance is detected when ≥ min_overlap of its pixels are predicted
-    obstacle (pred == 2). NaN when the frame has no instance."""
-    from scipy.ndimage import label as components
-
-    ids, n = components(np.asarray(label) == 2, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
-    if n == 0:
-        return float("nan")
-    hit = np.asarray(pred) == 2
-    detected = sum((hit[ids == i].mean() >= min_overlap) for i in range(1, n + 1))
-    return detected / n
+def widen_weight(w_rgb):
+    """The first convolution's weight (out, 3, kh, kw) of an RGB network, widened to
+    (out, 4, kh, kw) for RGB + confidence: the RGB filters kept, the new fourth input
+    channel's weights zero, so that the widened network's output is unchanged."""
+    w = np.asarray(w_rgb)
+    return np.concatenate([w, np.zeros_like(w[:, :1])], axis=1)
 
 
 def class_weights(pixel_counts, c=1.02):
@@ -38,10 +31,10 @@ def class_weights(pixel_counts, c=1.02):
 # ----------------------------------------------------------------- checkers
 
 
-def check_instance_detection_rate(fn) -> CheckResult:
-    """Check your ``instance_detection_rate`` (exercise of
+def check_widen_weight(fn) -> CheckResult:
+    """Check your ``widen_weight`` (exercise of
     notebooks/06_training_a_4_channel_segmenter.ipynb)."""
-    return check("instance_detection_rate", fn)
+    return check("widen_weight", fn)
 
 
 def check_class_weights(fn) -> CheckResult:
@@ -53,25 +46,19 @@ def check_class_weights(fn) -> CheckResult:
 # ----------------------------------------------------------------- typical mistakes
 
 
-def _pixel_rate(pred, label, min_overlap=0.2):
-    gt = np.asarray(label) == 2
-    if not gt.any():
-        return float("nan")
-    return float((np.asarray(pred)[gt] == 2).mean())
+def _mean_channel(w_rgb):
+    w = np.asarray(w_rgb)
+    return np.concatenate([w, w.mean(axis=1, keepdims=True)], axis=1)
 
 
-def _any_overlap(pred, label, min_overlap=0.2):
-    return instance_detection_rate(pred, label, min_overlap=1e-9)
+def _new_channel_first(w_rgb):
+    w = np.asarray(w_rgb)
+    return np.concatenate([np.zeros_like(w[:, :1]), w], axis=1)
 
 
-def _strict_overlap(pred, label, min_overlap=0.2):
-    from scipy.ndimage import label as components
-
-    ids, n = components(np.asarray(label) == 2, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
-    if n == 0:
-        return float("nan")
-    hit = np.asarray(pred) == 2
-    return sum((hit[ids == i].mean() > min_overlap) for i in range(1, n + 1)) / n
+def _rescaled(w_rgb):
+    w = np.asarray(w_rgb)
+    return np.concatenate([w * 0.75, np.zeros_like(w[:, :1])], axis=1)
 
 
 def _inverse_frequency(pixel_counts, c=1.02):
@@ -86,52 +73,35 @@ def _counts_not_shares(pixel_counts, c=1.02):
 # ----------------------------------------------------------------- test cases
 
 
-_LABEL = np.ones((30, 40), np.uint8)
-_LABEL[:8] = 0
-_LABEL[10:14, 5:9] = 2       # instance A: 16 px
-_LABEL[20:22, 30:35] = 2     # instance B: 10 px
-_LABEL[25:30, 15:20] = 2     # instance C: 25 px
-_PRED = np.ones_like(_LABEL)
-_PRED[10:12, 5:9] = 2        # A: 8/16 -> detected
-_PRED[20, 30] = 2            # B: 1/10 -> missed
-_PRED[0:3, 0:3] = 2          # a false positive
-_PRED[25:27, 15:17] = 2      # C: 4/25 = 16 % -> missed
-
-#: Instances on the boundary: 4/20 and 2/10 pixels predicted are exactly 20 % (4/20 and
-#: 0.2 * 20 round to 0.2 and 4.0, so ratio and count forms agree), 1/10 is below.
-_LABEL_EDGE = np.ones((20, 30), np.uint8)
-_LABEL_EDGE[2:4, 2:12] = 2       # instance D: 20 px
-_LABEL_EDGE[8:10, 20:25] = 2     # instance E: 10 px
-_LABEL_EDGE[15:17, 5:10] = 2     # instance F: 10 px
-_PRED_EDGE = np.ones_like(_LABEL_EDGE)
-_PRED_EDGE[2:4, 2:4] = 2         # D: 4/20 = 20 % -> detected
-_PRED_EDGE[8:10, 20] = 2         # E: 2/10 = 20 % -> detected
-_PRED_EDGE[15, 5] = 2            # F: 1/10 -> missed
+_RNG = np.random.default_rng(6)
+#: first-layer weights of three shapes: 8 filters of 3 x 3, one 1 x 1, 4 filters of 5 x 3
+_W_SMALL = _RNG.normal(size=(8, 3, 3, 3)).astype(np.float32)
+_W_POINT = _RNG.normal(size=(1, 3, 1, 1))
+_W_WIDE = _RNG.normal(size=(4, 3, 5, 3)).astype(np.float32)
 
 
 # ----------------------------------------------------------------- registration
 
 
 register(Exercise(
-    "instance_detection_rate", "06_training_a_4_channel_segmenter",
-    "(pred, label, min_overlap=0.2)",
-    "pred and label are (H, W) class images (2 = small obstacle). The obstacle instances "
-    "are the 4-connected components of label == 2; one is detected when at least "
-    "min_overlap of its pixels are predicted 2. Return detected / instances (NaN without "
-    "instances).",
-    "scipy.ndimage.label(mask, structure=[[0,1,0],[1,1,1],[0,1,0]]) gives the instances; "
-    "count each one's predicted share separately.",
-    instance_detection_rate,
-    [("three instances, one detected", (_PRED, _LABEL)),
-     ("a stricter overlap", (_PRED, _LABEL, 0.6)),
-     ("a perfect prediction", (_LABEL, _LABEL)),
-     ("a frame without obstacles", (_PRED, np.ones_like(_LABEL))),
-     ("instances with exactly min_overlap predicted (the boundary counts)",
-      (_PRED_EDGE, _LABEL_EDGE))],
-    [(_pixel_rate, "that is the pixel detection rate (PDR) of the frame: count instances"),
-     (_any_overlap, "an instance needs at least min_overlap of its pixels predicted, not one "
-                    "pixel"),
-     (_strict_overlap, "uses > where the rule is >= (the boundary case counts)")]))
+    "widen_weight", "06_training_a_4_channel_segmenter", "(w_rgb)",
+    "w_rgb is the first convolution's weight of an RGB network, shape (out, 3, kh, kw) "
+    "(output filters, input channels R, G, B, kernel rows, kernel columns). Return the "
+    "weight of the same layer for 4 input channels (R, G, B, confidence), shape "
+    "(out, 4, kh, kw), such that the widened network gives exactly the RGB network's "
+    "output whatever the confidence map holds.",
+    "The input channels are axis 1. Which weights for the new channel make its "
+    "contribution to every output zero? np.concatenate along axis 1.",
+    widen_weight,
+    [("8 filters of 3 x 3", (_W_SMALL,)),
+     ("one 1 x 1 filter (float64)", (_W_POINT,)),
+     ("4 filters of 5 x 3 (a non-square kernel)", (_W_WIDE,))],
+    [(_mean_channel, "the new channel copies the mean of the RGB filters: the confidence "
+                     "map then changes the output from the first step; start it at zero"),
+     (_new_channel_first, "the zeros come first: the RGB filters must keep channels 0-2 "
+                          "(the input is R, G, B, confidence)"),
+     (_rescaled, "the RGB filters are rescaled: keep them as they are, the new channel "
+                 "adds nothing at the start")]))
 
 register(Exercise(
     "class_weights", "06_training_a_4_channel_segmenter", "(pixel_counts, c=1.02)",

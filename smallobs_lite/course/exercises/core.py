@@ -184,18 +184,26 @@ def check(name: str, fn: Callable) -> CheckResult:
                        (f" (and {len(failing) - 1} more case(s))" if len(failing) > 1 else ""))
 
 
+class Printed(str):
+    """A string that has been printed already: as a cell's last value IPython shows it
+    once (the print), not a second time as an escaped ``Out[]`` repr."""
+
+    def _ipython_display_(self) -> None:
+        pass
+
+
 def hint(name: str) -> str:
     """A nudge for exercise ``name`` (printed, and returned)."""
     text = _get(name).hint
     print(text)
-    return text
+    return Printed(text)
 
 
 def solution(name: str) -> str:
     """The reference solution's source (printed, and returned)."""
     src = inspect.getsource(_get(name).reference)
     print(src)
-    return src
+    return Printed(src)
 
 
 def stub(name: str) -> str:
