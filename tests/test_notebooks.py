@@ -20,9 +20,13 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 #: why here (and cut its work for the suite, as numpy-tutorials do, not skip).
 #: The course data are made before the notebooks run (conftest.course_data_first, as
 #: `python -m smallobs_lite course-data` makes them for a learner). 06 then trains for
-#: about 1.5 min: the chapter's point is a real, if small, training run.
-LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 420}
+#: about 1.5 min: the chapter's point is a real, if small, training run. On a 2-core
+#: machine that also runs another job its training cell took 8 min (torch's two threads
+#: share the cores), past the 300 s cell and 420 s notebook limits: 06 gets 900 s, its
+#: cells 600 s, so that a busy machine does not fail the suite.
+LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 900}
 CELL_TIMEOUT_S = 300
+CELL_TIMEOUT_LONG_S = {"06_training_a_4_channel_segmenter.ipynb": 600}
 
 
 def test_notebooks_exist():
@@ -49,7 +53,8 @@ def test_committed_without_outputs(path):
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
+    client = NotebookClient(nb, timeout=CELL_TIMEOUT_LONG_S.get(path.name, CELL_TIMEOUT_S),
+                            kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
     t0 = time.perf_counter()
     client.execute()
@@ -112,7 +117,8 @@ def test_student_copy_runs_and_reports_not_attempted(path, student_copy_dir, tmp
         f"assert hint({first!r}) and 'def {first}' in solution({first!r})"))
     nb = _execute(nb, tmp_path)
     checks = [c for c in nb.cells if c.cell_type == "code" and c.source.startswith("check_")]
-    assert len(checks) >= 2
+    wanted = sum(bool(c.metadata.get("exercise")) for c in nb.cells)
+    assert len(checks) == wanted >= 1, (len(checks), wanted)
     for c in checks:
         text = "".join(o.get("data", {}).get("text/plain", "") for o in c.outputs)
         assert "not attempted" in text, (c.source, text)

@@ -273,7 +273,7 @@ def show_network_input(x: np.ndarray, y: np.ndarray | None = None, figsize=(15, 
 
 
 def training_curves(history: dict, figsize=(12, 3.6)):
-    """Training loss (raw and smoothed) and the validation IDR / iFDR / PDR of a
+    """Training loss (raw and smoothed) and the validation IDR / iFDR / obstacle IoU of a
     :func:`smallobs_lite.segmenter.train.train_segmenter` history; the kept iterate is marked.
 
     Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb``.
@@ -294,12 +294,19 @@ def training_curves(history: dict, figsize=(12, 3.6)):
     val = history.get("val", [])
     if val:
         vi = [i for i, _ in val]
-        for key, c in (("idr", "C2"), ("ifdr", "C3"), ("pdr", "C1")):
-            b.plot(vi, [r[key] for _, r in val], "o-", color=c, label=key.upper())
+        for name, get, c in (("IDR", lambda r: r["idr"], "C2"),
+                             ("iFDR", lambda r: r["ifdr"], "C3"),
+                             ("obstacle IoU", lambda r: (r.get("iou") or {}).get("obstacle"),
+                              "C1")):
+            ys = [get(r) for _, r in val]
+            if all(y is not None for y in ys):
+                b.plot(vi, ys, "o-", color=c, label=name)
         best = history.get("best_iteration")
         if best:
-            b.axvline(best, color="k", ls=":", label=f"kept ({best})")
+            b.axvline(best, color="k", ls=":", label=f"kept ({best}: best harmonic mean of "
+                      "IDR and obstacle IoU)")
         b.set_ylim(-0.02, 1.02)
+        b.set_ylabel("rate")
         b.set_xlabel("iteration")
         b.set_title("validation split")
         b.legend()

@@ -61,6 +61,16 @@ def _strict_overlap(pred, label, min_overlap=0.2):
     return sum((hit[ids == i].mean() > min_overlap) for i in range(1, n + 1)) / n
 
 
+def _eight_connected(pred, label, min_overlap=0.2):
+    from scipy.ndimage import label as components
+
+    ids, n = components(np.asarray(label) == 2, structure=np.ones((3, 3)))
+    if n == 0:
+        return float("nan")
+    hit = np.asarray(pred) == 2
+    return sum((hit[ids == i].mean() >= min_overlap) for i in range(1, n + 1)) / n
+
+
 # ----------------------------------------------------------------- test cases
 
 
@@ -86,6 +96,13 @@ _PRED_EDGE[2:4, 2:4] = 2         # D: 4/20 = 20 % -> detected
 _PRED_EDGE[8:10, 20] = 2         # E: 2/10 = 20 % -> detected
 _PRED_EDGE[15, 5] = 2            # F: 1/10 -> missed
 
+#: Two obstacles touching only at a corner: two 4-connected instances (one 8-connected).
+_LABEL_DIAG = np.ones((12, 12), np.uint8)
+_LABEL_DIAG[2:4, 2:4] = 2        # G: 4 px
+_LABEL_DIAG[4:6, 4:6] = 2        # H: 4 px, diagonal to G
+_PRED_DIAG = np.ones_like(_LABEL_DIAG)
+_PRED_DIAG[2:4, 2:4] = 2         # G found, H not: 1 of 2 (8-connected: 1 of 1)
+
 
 # ----------------------------------------------------------------- registration
 
@@ -105,8 +122,11 @@ register(Exercise(
      ("a perfect prediction", (_LABEL, _LABEL)),
      ("a frame without obstacles", (_PRED, np.ones_like(_LABEL))),
      ("instances with exactly min_overlap predicted (the boundary counts)",
-      (_PRED_EDGE, _LABEL_EDGE))],
+      (_PRED_EDGE, _LABEL_EDGE)),
+     ("two obstacles touching at a corner", (_PRED_DIAG, _LABEL_DIAG))],
     [(_pixel_rate, "that is the pixel detection rate (PDR) of the frame: count instances"),
      (_any_overlap, "an instance needs at least min_overlap of its pixels predicted, not one "
                     "pixel"),
-     (_strict_overlap, "uses > where the rule is >= (the boundary case counts)")]))
+     (_strict_overlap, "uses > where the rule is >= (the boundary case counts)"),
+     (_eight_connected, "instances are 4-connected components (structure [[0,1,0],[1,1,1],"
+                        "[0,1,0]]): two obstacles touching only at a corner are two")]))
