@@ -157,8 +157,7 @@ def birds_eye(points: np.ndarray, point_labels: np.ndarray | None = None, extent
     if calib is not None:
         half = np.arctan2(calib.width / 2, calib.fx)
         for s in (-1, 1):
-            ax.plot([0, -s * extent * np.tan(half)], [0, extent], "w--", lw=0.8,
-                    label="camera field of view" if s == 1 else None)
+            ax.plot([0, -s * extent * np.tan(half)], [0, extent], "w--", lw=0.8)
     if point_labels is not None or calib is not None:
         from matplotlib.lines import Line2D
 

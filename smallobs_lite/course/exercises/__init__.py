@@ -63,7 +63,6 @@ from .ch05_extrinsics import _MASK as _MASK
 from .ch05_extrinsics import check_directed_hausdorff_px, check_rodrigues
 from .ch05_extrinsics import directed_hausdorff_px as directed_hausdorff_px
 from .ch05_extrinsics import rodrigues as rodrigues
-from .ch06_segmenter import _W_SMALL as _W_SMALL
 from .ch06_segmenter import check_class_weights, check_widen_weight
 from .ch06_segmenter import class_weights as class_weights
 from .ch06_segmenter import widen_weight as widen_weight
