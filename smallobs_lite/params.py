@@ -41,6 +41,7 @@ __all__ = [
     "ROAD_METHODS",
     "ENGINES",
     "LOSSES",
+    "EDGE_RHOS",
     "describe",
 ]
 
@@ -50,6 +51,8 @@ ROAD_METHODS = ("auto", "curbs", "ground", "labels", "none")
 ENGINES = ("auto", "numpy", "numba")
 #: Per-sample reductions of the Hausdorff loss.
 LOSSES = ("hard", "smooth", "mean")
+#: Robust costs of the road-edge term (:data:`smallobs_lite.extrinsics.loss.ROBUST`).
+EDGE_RHOS = ("saturating-l1", "geman-mcclure")
 
 
 def _f(default, unit: str = "", doc: str = "", paper: str = "", slider=None, choices=None):
@@ -353,11 +356,18 @@ class RefineParams(Params):
     trim_px: float | None = _f(10.0, "px", "a second pass leaves out the obstacle points "
                                "farther than this from their mask after the first (None: one "
                                "pass)")
-    trim_rounds: int = _f(2, "", "trimming passes at most, each at half the previous "
-                          "threshold (10 then 5 px): a first pass bends towards mis-paired "
+    trim_rounds: int = _f(3, "", "trimming passes at most, each at half the previous "
+                          "threshold (10, 5, 2.5 px): a first pass bends towards mis-paired "
                           "points, so they end nearer their mask than they lie at the truth")
     edge_scale: float = _f(8.0, "px", "the road-edge term's robust scale: an edge point "
                            "farther than this from the road boundary pulls less and less")
+    # saturating-l1 resists a small shift with slope 1 per point, as the obstacle term pulls;
+    # geman-mcclure's slope 2 d / scale vanishes there, so one false sample far away bent
+    # pitch and t_y together (held-out reprojection p90, --trials 6: validation 1.61 px
+    # against 1.82, training 2.51 against 2.87; tests/bench/calibration_accuracy.py).
+    edge_rho: str = _f("saturating-l1", "", "the road-edge term's robust cost: saturating-l1 "
+                       "(scale d / (d + scale): slope 1 near the boundary) or geman-mcclure "
+                       "(scale d^2 / (d^2 + scale^2): slope 0 there)", choices=EDGE_RHOS)
     seed: int = _f(0, "", "seed of the minibatch order")
     radius_px: float = _f(40.0, "px", "samples: how far from an annotated obstacle a "
                           "detector point may project with T_init")

@@ -221,6 +221,40 @@ def test_a_mis_paired_point_is_trimmed_after_the_first_pass():
     assert err_two < err_one / 2 and err_two < 0.15, (err_one, err_two)
 
 
+def test_saturating_l1_edges_resist_a_far_false_sample_that_bends_geman_mcclure():
+    """Five obstacles, both road edges, and a far false sample: two returns at 45 m whose
+    mask lies 3 px below them at the truth (a false breakpoint paired with an obstacle).
+    Inside the obstacle masks pitch and t_y are free together, so the false sample pulls
+    them; Geman-McClure edges, flat near the boundary, let it bend pitch by ~0.3 deg,
+    saturating-l1 edges (slope 1, as the obstacle term) hold it. Trimming off: the cost
+    alone decides."""
+    from smallobs_lite.extrinsics.loss import ROBUST, saturating_l1
+    from smallobs_lite.extrinsics.refine import CalibSample, distance_transform
+    from smallobs_lite.params import EDGE_RHOS
+
+    assert tuple(ROBUST) == EDGE_RHOS
+    d = np.array([0.0, 1e-3, 8.0, 1e6])
+    np.testing.assert_allclose(saturating_l1(d, 8.0), [0.0, 1e-3, 4.0, 8.0], rtol=2e-4)
+    far = np.array([[45.0, 0.3, -1.2], [45.0, 0.5, -1.2]])
+    u0, v0 = np.round(project(far, _Cal(T_TRUE)).uv.mean(0)).astype(int)
+    mask = np.zeros((H, W), bool)
+    mask[v0 + 3:v0 + 7, u0 - 3:u0 + 4] = True
+    false = CalibSample(points=far, mask=mask, dt=distance_transform(mask), index=99,
+                        rings=np.array([3, 3]))
+    scene = box_scene(T_TRUE, n_boxes=5, seed=5, spread=0.3) + [false, _edge_scene(T_TRUE)]
+    rng = np.random.default_rng(0)
+    pitch = {rho: [] for rho in EDGE_RHOS}
+    for T0 in [T_TRUE] + [perturb(T_TRUE, rng, max_deg=1.0, max_cm=5.0) for _ in range(2)]:
+        for rho in EDGE_RHOS:
+            res = refine_extrinsics(scene, CAM, T0, trim_px=None, edge_rho=rho,
+                                    min_shift_px=0.25, tz_sigmas=None)
+            pitch[rho].append(axis_errors(res.T, T_TRUE)[0])
+    l1, gm = np.median(pitch["saturating-l1"]), np.median(pitch["geman-mcclure"])
+    assert l1 <= 0.1 and gm >= 2 * l1, pitch
+    with pytest.raises(ValueError, match="refine.edge_rho"):
+        RefineParams(edge_rho="huber")
+
+
 def test_every_bound_holds_at_once_on_the_result():
     """weak_max = 0 with a start whose rotation alone moves t_z past its bound, and a tight
     trust region: the returned correction is inside all three (alternating projections,

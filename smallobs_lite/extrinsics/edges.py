@@ -13,10 +13,12 @@ angle, so a roll moves them by several pixels. The cue:
   return beyond it, i.e. where the scan line leaves the road;
 * **image side (the annotation):** the boundary between road (label >= 1, obstacles on
   the road included) and off-road (label 0), and its distance transform;
-* the term: a robust mean (Geman-McClure, saturating at ``edge_scale`` px) of the distance
-  of each projected edge point to that boundary, so that a road end that is not a road
-  edge (an occluding car, a ring cut by the sector limit) costs a constant and pulls
-  nothing.
+* the term: a robust mean (by default ``edge_scale * d / (d + edge_scale)``, linear near
+  the boundary and saturating at ``edge_scale`` px) of the distance ``d`` of each
+  projected edge point to that boundary, so that a road end that is not a road edge (an
+  occluding car, a ring cut by the sector limit) costs a constant and pulls almost
+  nothing, while a true edge resists a shift of one pixel as strongly as an obstacle
+  point pulls (:data:`smallobs_lite.extrinsics.loss.ROBUST`).
 
 A point on an edge can slide along it at no cost: each edge point measures one direction,
 the boundary's normal (kept per point for :func:`smallobs_lite.extrinsics.observability`).

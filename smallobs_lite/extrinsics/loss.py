@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["CROP_MARGIN", "distance_transform", "PackedSamples", "Terms", "pack",
-           "geman_mcclure"]
+           "geman_mcclure", "saturating_l1", "ROBUST"]
 
 #: How far [px] around a mask's box its distance transform is kept exact and packed: a
 #: point farther out is far from converged, and only needs a value that grows outwards.
@@ -266,8 +266,22 @@ def pack(samples, width: int, height: int):
 
 def geman_mcclure(d, scale: float):
     """Robust cost of a distance ``d`` [px]: ``scale d^2 / (d^2 + scale^2)``, ~d^2/scale
-    near 0, saturating at ``scale`` px (an outlier costs a constant and pulls nothing)."""
+    near 0, saturating at ``scale`` px (an outlier costs a constant and pulls nothing).
+
+    Its pull vanishes near 0 as well: a point 1 px off pulls with slope 2/scale, so a term
+    built on it resists a small shift far less than the obstacle term (slope 1) pulls."""
     return scale * d * d / (d * d + scale * scale)
+
+
+def saturating_l1(d, scale: float):
+    """Robust cost of a distance ``d`` [px] >= 0: ``scale d / (d + scale)``, ~d near 0 (slope
+    1, as the obstacle term's pixel distances), saturating at ``scale`` px: its pull falls as
+    ``(scale / (d + scale))^2``, to 1/10 at d = 2.2 scale."""
+    return scale * d / (d + scale)
+
+
+#: The robust costs of the road-edge term, by name (``RefineParams.edge_rho``).
+ROBUST = {"saturating-l1": saturating_l1, "geman-mcclure": geman_mcclure}
 
 
 def _interp(table, offset, x, xmax):

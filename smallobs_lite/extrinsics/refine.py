@@ -41,7 +41,7 @@ from ..data.camera import Calibration
 from ..geometry import check_rigid, se3_inverse, so3_log, xi_to_matrix
 from ..optional import import_torch
 from ..params import LOSSES, LidarParams, RefineParams, resolve
-from .loss import CROP_MARGIN, PackedSamples, distance_transform, geman_mcclure, pack
+from .loss import CROP_MARGIN, ROBUST, PackedSamples, distance_transform, pack
 from .observability import Observability, observability
 
 __all__ = [
@@ -423,7 +423,8 @@ def hausdorff_loss(samples, calib: Calibration, T, kind: str = "hard",
 class Objective:
     """What the refinement minimises [px]:
     ``hausdorff(kind) + centre * mean huber(centre offsets) + slack * softmin(-slack)
-    + edge * mean geman_mcclure(edge distances, edge_scale)``.
+    + edge * mean rho(edge distances, edge_scale)``, ``rho`` the robust cost ``edge_rho``
+    (:data:`smallobs_lite.extrinsics.loss.ROBUST`).
 
     ``centre=0, slack=0, edge=0`` is the paper's loss alone. ``huber`` [px]: where the
     centre term turns from quadratic to linear (an occluded or truncated segment is an
@@ -440,11 +441,18 @@ class Objective:
     slack_beta: float = RefineParams.slack_beta
     edge: float = RefineParams.edge
     edge_scale: float = RefineParams.edge_scale
+    edge_rho: str = RefineParams.edge_rho
+
+    def __post_init__(self):
+        if self.edge_rho not in ROBUST:
+            raise ValueError(f"Objective.edge_rho: expected one of {tuple(ROBUST)}, got "
+                             f"{self.edge_rho!r}")
 
     @classmethod
     def from_params(cls, p: RefineParams) -> Objective:
         return cls(kind=p.loss, beta=p.beta, centre=p.centre, slack=p.slack, huber=p.huber,
-                   slack_beta=p.slack_beta, edge=p.edge, edge_scale=p.edge_scale)
+                   slack_beta=p.slack_beta, edge=p.edge, edge_scale=p.edge_scale,
+                   edge_rho=p.edge_rho)
 
     def __call__(self, packed: PackedSamples | None, K, T, weights=None,
                  edges: PackedSamples | None = None):
@@ -454,7 +462,7 @@ class Objective:
             total = total + self._obstacles(packed, K, T, weights)
         if self.edge and edges is not None:
             d = edges.terms(K, T, extras=False).hausdorff
-            total = total + self.edge * geman_mcclure(d, self.edge_scale).mean()
+            total = total + self.edge * ROBUST[self.edge_rho](d, self.edge_scale).mean()
         return total
 
     def _obstacles(self, packed, K, T, weights):
@@ -514,9 +522,12 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         rotation error.
     max_rot_deg, max_trans_m : trust region of the correction (a coarse calibration is
         off by a few degrees and centimetres at most); steps are projected back into it.
-    edge, edge_scale : weight and robust scale [px] of the road-edge term; its samples
-        (``kind="edge"``) come from :func:`make_samples` with ``edge > 0``. Edge samples
-        given with ``edge = 0`` are ignored (and flagged).
+    edge, edge_scale, edge_rho : weight, robust scale [px] and robust cost of the road-edge
+        term; its samples (``kind="edge"``) come from :func:`make_samples` with
+        ``edge > 0``. Edge samples given with ``edge = 0`` are ignored (and flagged). The
+        default cost, ``"saturating-l1"``, resists a small shift of the edges with slope 1
+        per point, as the obstacle term pulls; ``"geman-mcclure"`` is flat near the
+        boundary, so a few mis-paired obstacle points can bend the result unopposed.
     min_shift_px : directions of the correction along which a step of 0.1 deg / 2 cm moves
         no point by this many pixels (:func:`observability` at ``T_init``, edge points
         measured along the road boundary's normal) are *weak*: the points cannot fix them
@@ -532,8 +543,8 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         coarse start) and a second pass runs without them, from ``T_init`` again, so that
         every bound and the never-worse rule still refer to ``T_init``. None: one pass.
     trim_rounds : at most this many trimming passes, each at half the previous threshold
-        (10, then 5 px): the first pass bends towards the mis-paired points, so after it
-        they lie nearer their mask than they do at the truth.
+        (10, 5, then 2.5 px): the first pass bends towards the mis-paired points, so after
+        it they lie nearer their mask than they do at the truth.
     tz_sigmas : the camera-frame translation along the optical axis (t_z) moves at most
         this many of its observability 1-sigma (per px of noise, ``observability.sigma``)
         from ``T_init``, so that it never ends farther from the truth than the start by
@@ -542,7 +553,7 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         systematic errors of a pixel (rasterised masks, road ends) pull t_z by
         centimetres (chapter 05). None: unbounded.
     objective : an :class:`Objective` overriding ``loss``, ``beta``, ``centre``, ``slack``,
-        ``edge``, ``edge_scale``.
+        ``edge``, ``edge_scale``, ``edge_rho``.
 
     Returns
     -------
