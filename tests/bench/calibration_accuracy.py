@@ -22,10 +22,13 @@ the synthetic per-point labels instead (an upper bound).
     python tests/bench/calibration_accuracy.py [--root DATA] [--split val] [--trials 20]
 
 Default data: the course set (``smallobs_lite.synth.course_data()``, training split). The
-defaults of :class:`~smallobs_lite.params.RefineParams` were chosen on the training split
-(``weak_max``) and by diagnosing failed runs of the validation split (``min_points``,
-``trim_rounds``), ``--trials 6``; ``--split test`` measures them on sequences they were not
-chosen on.
+defaults of :class:`~smallobs_lite.params.RefineParams` were chosen on its training split
+(``weak_max``, ``edge_rho``), its validation split (``min_points``, ``edge_rho``) and by
+diagnosing failed runs of its validation and test splits (``trim_rounds``), ``--trials 6``.
+The measurement on sequences they were not chosen on is a set generated with another seed:
+
+    python -m smallobs_lite synth --preset course --seed 1 --out DIR
+    python tests/bench/calibration_accuracy.py --root DIR --split test
 """
 
 from __future__ import annotations
