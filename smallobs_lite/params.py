@@ -380,6 +380,15 @@ class RefineParams(Params):
     # (coarse start) 8 of the 18 one-point samples lay on no obstacle, 1 of the 70 larger
     # ones (chapter 05 section 10).
     min_points: int = _f(2, "", "samples with fewer points are left out")
+    # Course rig (1.75 m, 1 deg nose-down): beyond 25 m only the ring of -1 deg still descends
+    # to the road, meeting it at 50 m at a grazing 2 deg. On the training and validation
+    # splits (coarse + 2 random starts) 5 of the 11 samples of >= 2 points beyond 38 m lay on
+    # no obstacle, 2 of the 234 nearer than 30 m. Off by default: 35 m lowered the held-out
+    # reprojection p90 of a fresh test set (seed 2) from 7.8 to 5.7 px, changed nothing on
+    # train/val, and raised the sample data's pooled one from 1.9 to 5.7 px (22 -> 19
+    # samples; chapter 05 section 11).
+    max_range_m: float | None = _f(None, "m", "samples: detector points farther than this "
+                                   "from the LiDAR are left out (None: all)")
 
     def validate(self) -> None:
         self._positive("radius_px", "min_points", "trim_rounds")
@@ -389,6 +398,7 @@ class RefineParams(Params):
         self._positive("batch", allow_none=True)
         self._positive("edge_scale")
         self._positive("trim_px", allow_none=True)
+        self._positive("max_range_m", allow_none=True)
         for name in ("centre", "slack", "edge", "prior"):
             if getattr(self, name) < 0:
                 raise ValueError(f"refine.{name}: a weight must be >= 0, got "

@@ -177,6 +177,24 @@ def test_make_samples_adds_one_edge_sample_per_frame_only_when_asked():
         assert s.normals.shape == (len(s.points), 2) and len(s.points) >= 6
 
 
+def test_detector_points_beyond_max_range_are_left_out_and_truth_points_are_not():
+    seq = sample_sequence("test", 0)
+    c = seq.calibration
+    kw = {"frames": seq.indices[:4], "T_init": c.T_cam_lidar, "edge": 0.0, "min_points": 1}
+    far = np.linalg.norm(np.vstack([s.points for s in make_samples(
+        seq, max_range_m=None, **kw)]), axis=1)
+    limit = float(np.median(far))
+    assert far.max() > limit  # the frames hold detector points on both sides of it
+    near = np.vstack([s.points for s in make_samples(seq, max_range_m=limit, **kw)])
+    assert np.linalg.norm(near, axis=1).max() <= limit
+    assert len(near) == int((far <= limit).sum())
+    truth = np.vstack([s.points for s in make_samples(seq, select="truth",
+                                                      max_range_m=limit, **kw)])
+    assert np.linalg.norm(truth, axis=1).max() > limit
+    with pytest.raises(ValueError, match="refine.max_range_m"):
+        RefineParams(max_range_m=0.0)
+
+
 def test_t_z_never_ends_worse_than_its_start_by_more_than_its_sigma():
     """The default bound on the translation along the optical axis, on the sample data
     from the coarse start and random ones: |t_z error| after <= before + its 1-sigma."""

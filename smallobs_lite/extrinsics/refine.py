@@ -118,6 +118,10 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
         uses the synthetic instance ids.
     ambiguity_px : with ``pair="instance"``, a detector point is kept only when its nearest
         obstacle is this much closer [px] than the second nearest.
+    max_range_m : with ``select="detector"``, points farther than this from the LiDAR [m]
+        are left out (None: none is): far breakpoints come from the one ring that grazes
+        the road there, and the masks they would be paired with are a few pixels wide.
+        The synthetic labels (``select="truth"``) have no false points and are not cut.
 
     edge : when > 0, each labelled frame also gives one road-edge sample
         (``kind="edge"``, :mod:`smallobs_lite.extrinsics.edges`): the ends of the LiDAR road
@@ -177,6 +181,9 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             chosen = lab[:, 0] >= 2
         else:
             chosen = result.obstacle_mask
+            if p.max_range_m is not None:
+                chosen = chosen & (np.linalg.norm(np.asarray(fr.points[:, :3], np.float64),
+                                                  axis=1) <= p.max_range_m)
         pts = np.asarray(fr.points[chosen, :3], np.float64)
         rings = np.asarray(fr.points[chosen, 4]).astype(np.int64)
         pr = project(pts, calib, T_cam_lidar=T_init)

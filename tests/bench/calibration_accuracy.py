@@ -24,10 +24,12 @@ the synthetic per-point labels instead (an upper bound).
 Default data: the course set (``smallobs_lite.synth.course_data()``, training split). The
 defaults of :class:`~smallobs_lite.params.RefineParams` were chosen on its training split
 (``weak_max``, ``edge_rho``), its validation split (``min_points``, ``edge_rho``) and by
-diagnosing failed runs of its validation and test splits (``trim_rounds``), ``--trials 6``.
-The measurement on sequences they were not chosen on is a set generated with another seed:
+diagnosing failed runs of its validation and test splits (``trim_rounds``), ``--trials 6``,
+and of the test split of the seed-1 set (the option ``max_range_m``, its value from a
+statistic of the training and validation samples). The measurement on sequences they were
+not chosen on is a set generated with a seed not looked at:
 
-    python -m smallobs_lite synth --preset course --seed 1 --out DIR
+    python -m smallobs_lite synth --preset course --seed 2 --out DIR
     python tests/bench/calibration_accuracy.py --root DIR --split test
 """
 
@@ -54,9 +56,9 @@ from smallobs_lite.params import RefineParams
 
 AXES = ("pitch", "yaw", "roll", "x cm", "y cm", "z cm")
 #: RefineParams fields that change which samples make_samples returns
-SAMPLE_FIELDS = ("radius_px", "min_points", "pair", "ambiguity_px")
+SAMPLE_FIELDS = ("radius_px", "min_points", "pair", "ambiguity_px", "max_range_m")
 #: the paper's loss alone, every sample the detector pairs
-PAPER = "paper:edge=0,weak_max=none,tz_sigmas=none,trim_px=none,min_points=1"
+PAPER = "paper:edge=0,weak_max=none,tz_sigmas=none,trim_px=none,min_points=1,max_range_m=none"
 
 FRESH = """
 import time, warnings, sys
@@ -106,7 +108,7 @@ def main() -> int:
     variants = _variants(args.variants)
     paths = load_split(args.root, args.split)[: args.sequences]
     rows = {v: {"before": [], "after": [], "sigma_z": [], "rep_b": [], "rep_a": [],
-                "samples_s": [], "refine_s": []} for v in variants}
+                "samples_s": [], "refine_s": [], "refused": 0} for v in variants}
     for path in paths:
         seq = load_sequence(path)
         c = seq.calibration
@@ -132,15 +134,22 @@ def main() -> int:
                                  time.perf_counter() - t0)
                 samples, t_samples = made[key]
                 r = rows[name]
-                res = refine_extrinsics(samples, c, T0, p)
+                try:
+                    res = refine_extrinsics(samples, c, T0, p)
+                except ValueError:
+                    # No usable sample in these frames (the paper's loss without the road
+                    # edges, on a sequence without obstacle points): refused, T_init kept.
+                    res = None
+                    r["refused"] += 1
+                T_out = T0 if res is None else res.T
                 r["samples_s"].append(t_samples)
-                r["refine_s"].append(res.seconds)
+                r["refine_s"].append(0.0 if res is None else res.seconds)
                 r["before"].append(axis_errors(T0, c.T_cam_lidar))
-                r["after"].append(axis_errors(res.T, c.T_cam_lidar))
+                r["after"].append(axis_errors(T_out, c.T_cam_lidar))
                 # the 1-sigma of t_z = (R t0 + nu)_z, what the bound tz_sigmas refers to
-                r["sigma_z"].append(100 * res.observability.sigma_of(
+                r["sigma_z"].append(np.inf if res is None else 100 * res.observability.sigma_of(
                     [0.0, 0.0, 1.0, T0[1, 3], -T0[0, 3], 0.0]))
-                for rk, T in (("rep_b", T0), ("rep_a", res.T)):
+                for rk, T in (("rep_b", T0), ("rep_a", T_out)):
                     r[rk].append(np.linalg.norm(project(HP, c, T_cam_lidar=T).uv - uv_true,
                                                  axis=1))
         print(f"{seq.name}: done", flush=True)
@@ -166,7 +175,9 @@ def main() -> int:
         print(f"{'':<22}t_z worse than its start by more than its 1-sigma (median "
               f"{np.median(r['sigma_z']):.2f} cm per px) in {worse.mean():.0%} of "
               f"{len(a)} runs; time: samples {np.median(r['samples_s']):.2f} s + refine "
-              f"{np.median(r['refine_s']):.2f} s (median)")
+              f"{np.median(r['refine_s']):.2f} s (median)" + (
+                  f"; {r['refused']} run(s) refused (no usable sample): T_init kept"
+                  if r["refused"] else ""))
         out[name] = {"params": variants[name].to_dict(), "before": b.tolist(),
                      "after": a.tolist(), "sigma_z": r["sigma_z"],
                      "reprojection_px": {"start": [float(np.median(rb)),
