@@ -136,9 +136,12 @@ def main() -> int:
                 r = rows[name]
                 try:
                     res = refine_extrinsics(samples, c, T0, p)
-                except ValueError:
+                except ValueError as e:
                     # No usable sample in these frames (the paper's loss without the road
                     # edges, on a sequence without obstacle points): refused, T_init kept.
+                    # Any other error is a bug and stops the bench.
+                    if "no usable frame" not in str(e):
+                        raise
                     res = None
                     r["refused"] += 1
                 T_out = T0 if res is None else res.T
