@@ -391,11 +391,12 @@ def _save_reference(out: Path, name: str, model, train, hist: dict,
                        (json.dumps(curve, indent=1) + "\n").encode())
 
 
-def _score(model, data, truth) -> dict:
+def _score(model, data, truth, threads: int) -> dict:
     from .segmenter.train import predict, score_full_resolution
 
-    # A calibration frame has no entry in ``truth``: it is never scored.
-    return score_full_resolution(predict(model, data.x), data.frames, truth)
+    # A calibration frame has no entry in ``truth``: it is never scored. The test frames
+    # are predicted with the training's thread count (as its validation was).
+    return score_full_resolution(predict(model, data.x, threads=threads), data.frames, truth)
 
 
 def _summary(runs: list[dict]) -> dict:
@@ -564,7 +565,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
                                           progress=progress, init_model=init)
             if base_hist is not None:
                 hist["base"] = base_hist
-            r = _score(model, sets["test"], truth)
+            r = _score(model, sets["test"], truth, s.train.threads)
             if out is not None and seed == 0 and name in s.checkpoints:
                 _save_reference(Path(out), name, model, sets["train"], hist, s, refined)
             inst = r.pop("instance_records")

@@ -169,10 +169,19 @@ def bench_widgets(updates: int = 12) -> dict[str, float]:
     return {"recompute": float(np.median(r)), "recompute_redraw": float(np.median(r + d))}
 
 
-def bench_segmenter(frames: int = 20, repeats: int = 3) -> dict[str, float]:
+def bench_segmenter(frames: int = 20, repeats: int = 3,
+                    threads: int | None = None) -> dict[str, float]:
     """Inference of the compact segmenter at the training resolution (4 x 180 x 320, batch
     1 and batch 8), and one training step of the recipe (``TrainParams``: its batch of
-    crops, its widths), on the CPU."""
+    crops, its widths), on the CPU with ``threads`` torch threads (default: the package's
+    fixed count, ``optional.TORCH_THREADS``, the path users run)."""
+    from .optional import torch_threads
+
+    with torch_threads(threads) as n:
+        return _bench_segmenter(frames, repeats, n)
+
+
+def _bench_segmenter(frames: int, repeats: int, threads: int) -> dict[str, float]:
     import torch
 
     from .params import TrainParams
@@ -192,7 +201,8 @@ def bench_segmenter(frames: int = 20, repeats: int = 3) -> dict[str, float]:
     from .segmenter.train import predict
 
     xs = x.numpy()
-    out["predict_per_frame"] = median_time(lambda: predict(model, xs), repeats, 1) / len(xs)
+    out["predict_per_frame"] = median_time(lambda: predict(model, xs, threads=threads),
+                                           repeats, 1) / len(xs)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     ch, cw = tp.crop or (180, 320)
     xb, yb = torch.rand(tp.batch, 4, ch, cw), torch.randint(0, 3, (tp.batch, ch, cw))
@@ -284,19 +294,27 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms")
         return 0
     if what == "segmenter":
-        r = bench_segmenter(frames, repeats)
-        print(f"compact segmenter ({int(r['parameters']):,} parameters), CPU, "
-              f"{int(r['threads'])} torch threads, {cores} cores, medians:")
-        print(f"  inference 320x180, batch 1   {r['infer_batch1'] * 1e3:7.1f} ms  ->  "
-              f"{1 / r['infer_batch1']:5.1f} frames/s")
-        print(f"  inference 320x180, batch 8   {r['infer_batch8_per_frame'] * 1e3:7.1f} ms per "
-              f"frame  ->  {1 / r['infer_batch8_per_frame']:5.1f} frames/s")
-        print(f"  predict() (the default path: numpy in, classes out) "
-              f"{r['predict_per_frame'] * 1e3:5.1f} ms per frame  ->  "
-              f"{1 / r['predict_per_frame']:5.1f} frames/s")
-        print(f"  training step, {r['train_batch']:.0f} crops {r['crop_h']:.0f}x"
-              f"{r['crop_w']:.0f} {r['train_step'] * 1e3:6.1f} ms  ->  the recipe's "
-              f"{r['iters']:.0f} steps in {r['iters'] * r['train_step'] / 60:.1f} min "
-              "(+ validation)")
+        from .optional import TORCH_THREADS
+
+        # The default path (a fixed thread count), then as many threads as cores, in the
+        # same run: the ratio is what the fixed count costs or saves on this machine now.
+        counts = [TORCH_THREADS] + ([cores] if cores != TORCH_THREADS else [])
+        rs = {n: bench_segmenter(frames, repeats, threads=n) for n in counts}
+        r = rs[TORCH_THREADS]
+        print(f"compact segmenter ({int(r['parameters']):,} parameters), CPU, {cores} cores, "
+              f"medians; torch threads {' | '.join(map(str, counts))} (the first is the "
+              "default):")
+        rows = (("inference 320x180, batch 1", "infer_batch1", "frame"),
+                ("inference 320x180, batch 8", "infer_batch8_per_frame", "frame"),
+                ("predict() (numpy in, classes out)", "predict_per_frame", "frame"),
+                (f"training step, {r['train_batch']:.0f} crops {r['crop_h']:.0f}x"
+                 f"{r['crop_w']:.0f}", "train_step", "step"))
+        for label, key, per in rows:
+            cells = " | ".join(f"{rs[n][key] * 1e3:7.1f}" for n in counts)
+            ratio = (f"   ({rs[counts[1]][key] / r[key]:.2f}x the default's time)"
+                     if len(counts) > 1 else "")
+            print(f"  {label:<36} {cells} ms per {per}{ratio}")
+        print(f"  -> the recipe's {r['iters']:.0f} steps in "
+              f"{r['iters'] * r['train_step'] / 60:.1f} min (+ validation) by default")
         return 0
     raise ValueError(f"unknown benchmark {what!r}")

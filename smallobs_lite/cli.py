@@ -264,7 +264,8 @@ def _train_params(args: argparse.Namespace, default: TrainParams | None = None,
             raise ValueError(f"--params {section}: expected an object of fields, got "
                              f"{type(d[section]).__name__}")
         t = TrainParams.from_dict({**t.to_dict(), **d[section]}, f"--params {section}")
-    changes = {k: getattr(args, k) for k in ("iters", "batch", "lr", "eval_every", "factor")
+    changes = {k: getattr(args, k) for k in ("iters", "batch", "lr", "eval_every", "factor",
+                                             "threads")
                if getattr(args, k, None) is not None}
     if getattr(args, "crop", None) is not None:
         changes["crop"] = _parse_crop(args.crop)
@@ -348,7 +349,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     root = _data_root(args.data) if args.data else Path(cfg["data"])
     seqs = [load_sequence(p) for p in load_split(root, args.split)]
     data = rebuild_inputs(seqs, cfg, str(run / "model.pt"), progress=True)
-    preds = predict(model, data.x)
+    # with the thread count it was trained (and validated) with; older checkpoints: 1
+    threads = int((cfg.get("train") or {}).get("threads", 1))
+    preds = predict(model, data.x, threads=threads)
     by_name = {s.name: s for s in seqs}
     save = Path(args.save_predictions).expanduser().resolve() if args.save_predictions else None
     # scored at full resolution against the real labels
@@ -392,7 +395,8 @@ def _ablate_settings(args: argparse.Namespace):
     if args.from_scratch and args.base_iters is not None:
         raise ValueError("--base-iters: there is no base network with --from-scratch")
     base = None if args.from_scratch else _train_params(
-        argparse.Namespace(params=args.params, iters=args.base_iters), d.base, "base")
+        argparse.Namespace(params=args.params, iters=args.base_iters, threads=args.threads),
+        d.base, "base")
     # From scratch, every row trains with the package's full recipe (TrainParams).
     train = _train_params(args, TrainParams() if args.from_scratch else d.train)
     return AblationSettings(seeds=args.seeds, configs=configs, max_frames=args.max_frames,
@@ -606,6 +610,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--iters", type=int, default=None, help=f"default {iters}")
         sp.add_argument("--eval-every", type=int, default=None,
                         help=f"validation interval (default {tp.eval_every})")
+        sp.add_argument("--threads", type=int, default=None,
+                        help=f"torch CPU threads (default {tp.threads}, fixed so that a seed "
+                        "gives the same network on every machine; another count gives "
+                        "another, equally valid, network)")
 
     sp = sub.add_parser("course-data", help="generate the course data set once (chapters "
                         "06-08; a few minutes with a progress bar), or say where it is")

@@ -7,12 +7,26 @@ baseline) and numba (the compiled breakpoint engine) are extras: see ``pyproject
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import functools
 import os
 
-__all__ = ["import_open3d", "import_torch", "has_numba", "torch_device"]
+__all__ = ["import_open3d", "import_torch", "has_numba", "torch_device", "torch_threads",
+           "TORCH_THREADS"]
+
+#: torch's CPU threads while the segmenter and the Conv-1D baseline train and predict.
+#: A convolution splits its sums across threads, so the same network on the same input
+#: gives other float roundings with another count (1 and 2 threads: other logits, and
+#: after 20 training steps other weights), and training amplifies that: one fixed count
+#: gives the same network on every machine with the same CPU kind, however many cores
+#: it has or how busy it is. One thread, because on a 2-core machine that also runs
+#: another job, two threads made a training step 3x slower than one (the threads wait
+#: for each other); on an idle 2-core machine one thread takes 1.9x as long as two
+#: (``python -m smallobs_lite bench segmenter``). The extrinsics refinement's tensors
+#: are too small for torch to split (its result does not depend on the count).
+TORCH_THREADS = 1
 
 
 @functools.lru_cache(maxsize=1)
@@ -71,6 +85,28 @@ def torch_device(prefer: str | None = None) -> str:
             raise RuntimeError(f"device {want!r} requested but torch sees no CUDA device")
         return want
     return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None = None):
+    """Run torch's CPU operators on exactly ``n`` intra-op threads inside the block, then
+    restore the count (default :data:`TORCH_THREADS`). torch's count is per process: two
+    Python threads that train at once share it.
+
+    Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb``.
+    """
+    torch = import_torch()
+    n = TORCH_THREADS if n is None else n
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"threads: expected a whole number of at least 1, got {n!r}")
+    before = torch.get_num_threads()
+    if before != n:
+        torch.set_num_threads(n)
+    try:
+        yield n
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
 
 
 def import_torch():

@@ -441,9 +441,16 @@ class TrainParams(Params):
                            "same seed with zero weights on the map, so rows of a table are "
                            "paired (they differ only by what the map adds)")
     factor: int = _f(4, "", "downscaling of the inputs (4: 1280x720 -> 320x180)")
+    threads: int = _f(1, "", "torch CPU threads while training and validating: the network "
+                      "depends on the count (float sums split across threads), so a fixed "
+                      "count gives the same network on every machine; 1 is also the fastest "
+                      "on a 2-core machine that runs another job")
 
     def validate(self) -> None:
-        self._positive("iters", "batch", "lr", "eval_every", "factor")
+        self._positive("iters", "batch", "lr", "eval_every", "factor", "threads")
+        if not isinstance(self.threads, int):
+            raise ValueError(f"train.threads: expected a whole number of threads, got "
+                             f"{self.threads!r}")
         if self.crop is not None:
             c = tuple(self.crop)
             if len(c) != 2 or min(c) < 8:

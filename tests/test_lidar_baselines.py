@@ -41,3 +41,20 @@ def test_conv1d_trains_and_detects():
     assert res["conv1d"]["tp"] > 0  # finds some obstacle returns on unseen scenes
     table = format_lidar_table(res)
     assert "conv1d" in table and "0-10 m" in table
+
+
+def test_conv1d_is_the_same_whatever_torch_threads_the_process_has():
+    import torch
+
+    scans, labels = lidar_only_scans(seed=78, sequences=2, frames=5)
+    before = torch.get_num_threads()
+    probs = []
+    try:
+        for ambient in (1, 2):
+            torch.set_num_threads(ambient)
+            det = train_conv1d(scans, labels, epochs=2, seed=0)
+            probs.append(det.probabilities(scans[0]))
+            assert torch.get_num_threads() == ambient
+    finally:
+        torch.set_num_threads(before)
+    np.testing.assert_array_equal(probs[0], probs[1])

@@ -20,13 +20,12 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 #: why here (and cut its work for the suite, as numpy-tutorials do, not skip).
 #: The course data are made before the notebooks run (conftest.course_data_first, as
 #: `python -m smallobs_lite course-data` makes them for a learner). 06 then trains for
-#: about 1.5 min: the chapter's point is a real, if small, training run. On a 2-core
-#: machine that also runs another job its training cell took 8 min (torch's two threads
-#: share the cores), past the 300 s cell and 420 s notebook limits: 06 gets 900 s, its
-#: cells 600 s, so that a busy machine does not fail the suite.
-LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 900}
+#: about two minutes: the chapter's point is a real, if small, training run. torch runs on
+#: one thread (TORCH_THREADS): with torch's two threads and another job on one of the 2
+#: cores, 06 ran for more than 12 min; on one thread it took 187 s (training cell 111 s)
+#: beside that job and 158 s idle. 06 gets 600 s for the notebook.
+LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 600}
 CELL_TIMEOUT_S = 300
-CELL_TIMEOUT_LONG_S = {"06_training_a_4_channel_segmenter.ipynb": 600}
 
 
 def test_notebooks_exist():
@@ -53,7 +52,7 @@ def test_committed_without_outputs(path):
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=CELL_TIMEOUT_LONG_S.get(path.name, CELL_TIMEOUT_S),
+    client = NotebookClient(nb, timeout=CELL_TIMEOUT_S,
                             kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
     t0 = time.perf_counter()

@@ -83,3 +83,59 @@ def test_seeds_are_paired_across_inputs():
         la, lb, lc = a(torch.from_numpy(x3)), b(torch.from_numpy(x4)), c(torch.from_numpy(x4))
     assert float((la - lb).abs().max()) < 1e-5
     assert float((la - lc).abs().max()) > 1e-3  # unpaired: another start
+
+
+def test_a_seed_gives_the_same_network_whatever_torch_threads_the_process_has():
+    """A convolution splits its sums across torch's threads, so the network would differ
+    with the machine's core count; training and prediction run on a fixed count."""
+    import torch
+
+    from smallobs_lite.optional import TORCH_THREADS
+    from smallobs_lite.segmenter.train import predict
+
+    train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
+    val = build_set(load_split(samples_root(), "val"), "rgb+cm", factor=8)
+    kw = dict(iters=4, batch=4, eval_every=2, crop=(48, 96), widths=(8, 16, 16, 16),
+              device="cpu", seed=5)
+    before = torch.get_num_threads()
+    runs = []
+    try:
+        for ambient in (1, 2):
+            torch.set_num_threads(ambient)
+            model, hist = train_segmenter(train, val, **kw)
+            assert torch.get_num_threads() == ambient  # restored afterwards
+            runs.append((hist["loss"], [v.numpy().copy() for v in model.state_dict().values()],
+                         predict(model, val.x)))
+    finally:
+        torch.set_num_threads(before)
+    (loss1, w1, p1), (loss2, w2, p2) = runs
+    assert loss1 == loss2
+    assert all(np.array_equal(a, b) for a, b in zip(w1, w2, strict=True))
+    np.testing.assert_array_equal(p1, p2)
+    assert hist["params"]["threads"] == TORCH_THREADS
+
+
+def test_thread_counts_are_checked_and_named():
+    from smallobs_lite.optional import torch_threads
+    from smallobs_lite.params import TrainParams
+
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="train.threads"):
+            TrainParams(threads=bad)
+        with pytest.raises(ValueError, match="threads"), torch_threads(bad):
+            pass
+
+
+def test_the_setup_cell_fixes_torch_threads():
+    """A chapter's numbers are the same on every machine: setup() fixes the count (in a
+    child process, so that this one's torch state is left alone)."""
+    import subprocess
+    import sys
+
+    code = ("import torch; torch.set_num_threads(2); import smallobs_lite as sol; "
+            "r = sol.setup(seed=0, verbose=False); "
+            "from smallobs_lite.optional import TORCH_THREADS; "
+            "print(torch.get_num_threads(), TORCH_THREADS, 'threads' in str(r))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split()
+    assert out == ["1", "1", "True"]

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..optional import _preload_libusb, import_open3d, torch_device
+from ..optional import TORCH_THREADS, _preload_libusb, import_open3d, torch_device
 
 __all__ = [
     "REQUIRED", "versions", "quick_mode", "torch_device", "SetupReport", "setup",
@@ -91,7 +91,8 @@ class SetupReport:
         return f"SetupReport({state}, device={self.device!r}, seed={self.seed})"
 
     def __str__(self) -> str:
-        lines = [f"smallobs_lite environment (seed {self.seed}, torch device {self.device})"]
+        lines = [f"smallobs_lite environment (seed {self.seed}, torch device {self.device}, "
+                 f"torch CPU threads {TORCH_THREADS})"]
         for name, ver in self.versions.items():
             lines.append(f"  {name:<24} {ver or 'MISSING'}")
         if self.samples:
@@ -139,7 +140,9 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
     Parameters
     ----------
     seed : int
-        Seeds Python's ``random``, numpy's legacy global generator and torch.
+        Seeds Python's ``random``, numpy's legacy global generator and torch, and fixes
+        torch's CPU threads to ``optional.TORCH_THREADS`` (a network's float roundings
+        depend on the count, so a chapter's numbers would otherwise differ by machine).
     verbose : bool
         Print the report.
     strict : bool
@@ -170,6 +173,7 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
         import torch
 
         torch.manual_seed(seed)
+        torch.set_num_threads(TORCH_THREADS)
         device = torch_device()
     report = SetupReport(versions=vers, problems=problems, device=device, seed=seed,
                          libusb=libusb, samples=samples)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..optional import import_torch
+from ..optional import import_torch, torch_threads
 from ..params import LidarParams, resolve
 from .breakpoints import ring_scan
 from .road import fit_plane_ransac, ground_plane, road_mask
@@ -155,11 +155,14 @@ class Conv1DDetector:
     model: object
     threshold: float = 0.5
     max_range: float = 60.0
+    #: torch's CPU threads (None: ``optional.TORCH_THREADS``), fixed so that a scan gets
+    #: the same probabilities on every machine.
+    threads: int | None = None
 
     def probabilities(self, points) -> np.ndarray:
         torch = import_torch()
         feat, cell = range_image(points)
-        with torch.no_grad():
+        with torch.no_grad(), torch_threads(self.threads):
             x = torch.from_numpy(feat).permute(1, 0, 2)  # (rings, C, L)
             p = torch.sigmoid(self.model(x)).numpy()
         out = np.zeros(len(cell), np.float32)
@@ -189,8 +192,8 @@ def _training_arrays(scans, labels, rings: int, columns: slice):
 
 
 def train_conv1d(scans, labels, epochs: int = 15, lr: float = 3e-3, seed: int = 0,
-                 width: int = 16, val_fraction: float = 0.2, progress: bool = False
-                 ) -> Conv1DDetector:
+                 width: int = 16, val_fraction: float = 0.2, progress: bool = False,
+                 threads: int | None = None) -> Conv1DDetector:
     """Train the Conv-1D baseline on scans with per-point labels (CPU, under a minute).
 
     Parameters
@@ -199,6 +202,8 @@ def train_conv1d(scans, labels, epochs: int = 15, lr: float = 3e-3, seed: int = 
         (scenes that no evaluation split contains).
     labels : list of (N_i,) class labels (obstacle = label >= 2).
     epochs, lr, seed, width : training settings (Adam, torch seed, channels).
+    threads : torch's CPU threads (default ``optional.TORCH_THREADS``): fixed, so that a
+        seed gives the same detector on every machine.
     val_fraction : the last share of the scans is held out to choose the decision
         threshold (best F1); the evaluation splits are never looked at.
 
@@ -210,9 +215,16 @@ def train_conv1d(scans, labels, epochs: int = 15, lr: float = 3e-3, seed: int = 
     binary cross-entropy with the positive class weighted by the square root of the
     negative/positive ratio (obstacle cells are about 0.1 % of a scan).
     """
-    torch = import_torch()
+    import_torch()
     if len(scans) == 0 or len(scans) != len(labels):
         raise ValueError("train_conv1d: give as many label arrays as scans (at least one)")
+    with torch_threads(threads):
+        return _train_conv1d(scans, labels, epochs, lr, seed, width, val_fraction, progress,
+                             threads)
+
+
+def _train_conv1d(scans, labels, epochs, lr, seed, width, val_fraction, progress, threads):
+    torch = import_torch()
     torch.manual_seed(seed)
     n_val = int(round(len(scans) * val_fraction)) if len(scans) > 4 else 0
     front = slice(RANGE_IMAGE_COLUMNS // 4, 3 * RANGE_IMAGE_COLUMNS // 4)
@@ -254,4 +266,4 @@ def train_conv1d(scans, labels, epochs: int = 15, lr: float = 3e-3, seed: int = 
             f1 = 2 * tp / max(pred.sum() + (Yv[ok] > 0).sum(), 1)
             if f1 > best:
                 best, threshold = f1, float(th)
-    return Conv1DDetector(model=model, threshold=threshold)
+    return Conv1DDetector(model=model, threshold=threshold, threads=threads)

@@ -98,24 +98,32 @@ class CropSampler:
         return torch.from_numpy(xs), torch.from_numpy(ys)
 
 
-def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu") -> np.ndarray:
+def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
+            threads: int | None = None) -> np.ndarray:
     """Class predictions (N, h, w) uint8 for inputs (N, C, h, w).
 
     One frame at a time by default: on 2 CPU cores a batch of 8 ran at 16 frames/s and
-    single frames at 20 (``python -m smallobs_lite bench segmenter``)."""
+    single frames at 20 (``python -m smallobs_lite bench segmenter``). ``threads``: torch's
+    CPU threads (default :data:`smallobs_lite.optional.TORCH_THREADS`, a fixed count so
+    that the same model and input give the same classes on every machine)."""
+    from ..optional import torch_threads
+
     model.eval()
     out = []
-    with torch.no_grad():
+    with torch.no_grad(), torch_threads(threads):
         for i in range(0, len(x), batch):
             logits = model(torch.from_numpy(x[i:i + batch]).to(device))
             out.append(logits.argmax(1).to(torch.uint8).cpu().numpy())
     return np.concatenate(out) if out else np.zeros((0,) + x.shape[2:], np.uint8)
 
 
-def evaluate_set(model, data: SegmentationSet, device: str = "cpu") -> dict:
-    """The paper's metrics of ``model`` on a set (at the set's resolution)."""
+def evaluate_set(model, data: SegmentationSet, device: str = "cpu",
+                 threads: int | None = None) -> dict:
+    """The paper's metrics of ``model`` on a set (at the set's resolution); ``threads`` as
+    in :func:`predict`."""
     m = SegmentationMetrics()
-    for p, y in zip(predict(model, data.x, device=device), data.y, strict=True):
+    for p, y in zip(predict(model, data.x, device=device, threads=threads), data.y,
+                    strict=True):
         m.add(p, y)
     return m.result()
 
@@ -169,7 +177,8 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
         criterion, "f1" or "idr"), ``obstacle_share``, ``weighting`` ("log": the authors'
         1 / ln(1.02 + p) class weights, or "none"), ``schedule`` ("cosine", from ``lr``
         down to 0 at ``iters``, so short runs end on a settled network; or "constant"),
-        ``eval_every``, ``widths``; ``**overrides`` change fields
+        ``eval_every``, ``widths``, ``threads`` (torch's CPU threads: a fixed count, so
+        that a seed gives the same network on every machine); ``**overrides`` change fields
         (``train_segmenter(tr, va, iters=30)``).
     seed : torch and crop-sampler seed; device : "cpu", "cuda" or None (auto).
     init_model : start from this network (copied) instead of a new one.
@@ -177,11 +186,18 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
 
     Returns (model, history) where history has "loss" per iteration, "val" entries
     ``(iteration, metrics dict)``, "best_iteration" and "params". Deterministic for a seed
-    on the CPU.
+    on the CPU, for any number of cores and any load (``threads`` is fixed).
     """
-    from ..optional import torch_device
+    from ..optional import torch_threads
 
     p = resolve(TrainParams, params, overrides)
+    with torch_threads(p.threads):
+        return _train(train, val, p, seed, device, progress, init_model, on_eval)
+
+
+def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_eval):
+    from ..optional import torch_device
+
     iters, batch, lr, crop = p.iters, p.batch, p.lr, p.crop
     if train.input != val.input:
         raise ValueError(f"train input {train.input!r} and val input {val.input!r} differ")
@@ -221,7 +237,7 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
         loss = train_step(model, opt, xb.to(device), yb.to(device), w, generator=gen)
         history["loss"].append(loss)
         if i % p.eval_every == 0 or i == iters:
-            r = evaluate_set(model, val, device)
+            r = evaluate_set(model, val, device, threads=p.threads)
             history["val"].append((i, r))
             if on_eval is not None:
                 on_eval(i, model, r)
