@@ -20,6 +20,12 @@ Points come from the breakpoint detector (the paper's selection); ``--select tru
 the synthetic per-point labels instead (an upper bound).
 
     python tests/bench/calibration_accuracy.py [--root DATA] [--split val] [--trials 20]
+    python tests/bench/calibration_accuracy.py --root DATA --split train --pooled 8
+
+``--pooled N`` is the paper's protocol (and the ablation's): the rig's extrinsics refined
+once, on N frames of each training sequence, and the reprojection measured on every frame
+of the test split; the default is the harder per-sequence protocol (20 frames of one
+sequence).
 
 Default data: the course set (``smallobs_lite.synth.course_data()``, training split). The
 defaults of :class:`~smallobs_lite.params.RefineParams` were chosen on its training split
@@ -49,6 +55,7 @@ from smallobs_lite.extrinsics.refine import (
     axis_errors,
     make_samples,
     perturb,
+    pool_samples,
     refine_extrinsics,
 )
 from smallobs_lite.geometry import project
@@ -92,12 +99,19 @@ def main() -> int:
     ap.add_argument("--split", default="train")
     ap.add_argument("--trials", type=int, default=20, help="random starts per sequence")
     ap.add_argument("--frames", type=int, default=20, help="frames per sequence (first N)")
-    ap.add_argument("--sequences", type=int, default=4, help="sequences at most")
+    ap.add_argument("--sequences", type=int, default=None, help="sequences at most "
+                    "(default 4; with --pooled all)")
     ap.add_argument("--select", default="detector", choices=["detector", "truth"])
     ap.add_argument("--variants", default=PAPER + ";road edges:",
                     help="name:field=value,...;... RefineParams per variant (default: the "
                     "paper's loss alone — no edge term, bounds, trimming or sample "
                     "filter — and the package's defaults with the road-edge term)")
+    ap.add_argument("--pooled", type=int, default=None, metavar="N",
+                    help="the paper's protocol instead: one refinement per start on N "
+                    "evenly spaced frames of every sequence of --split (one rig, pooled), "
+                    "reprojection on every frame of --held-split")
+    ap.add_argument("--held-split", default="test", help="with --pooled: the split whose "
+                    "obstacle points measure the reprojection (default test)")
     ap.add_argument("--json", default=None, help="also write the raw results here")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
@@ -106,17 +120,35 @@ def main() -> int:
 
         args.root = str(course_data())
     variants = _variants(args.variants)
+    if args.sequences is None:
+        args.sequences = None if args.pooled is not None else 4
     paths = load_split(args.root, args.split)[: args.sequences]
     rows = {v: {"before": [], "after": [], "sigma_z": [], "rep_b": [], "rep_a": [],
                 "samples_s": [], "refine_s": [], "refused": 0} for v in variants}
-    for path in paths:
-        seq = load_sequence(path)
-        c = seq.calibration
-        frames = seq.indices[: args.frames]
-        held = seq.indices[args.frames:]
-        held_pts = [s.points for s in make_samples(seq, frames=held, select="truth",
-                                                   T_init=c.T_cam_lidar, edge=0.0)]
-        HP = np.vstack(held_pts) if held_pts else np.zeros((0, 3))
+
+    def truth_points(seq, frames):
+        pts = [s.points for s in make_samples(seq, frames=frames, select="truth",
+                                              T_init=seq.calibration.T_cam_lidar, edge=0.0)]
+        return np.vstack(pts) if pts else np.zeros((0, 3))
+
+    if args.pooled is None:  # each sequence on its own first frames
+        units = []
+        for path in paths:
+            seq = load_sequence(path)
+            frames = seq.indices[: args.frames]
+            units.append((seq.name, seq.calibration, truth_points(seq, seq.indices[args.frames:]),
+                          lambda T0, p, seq=seq, frames=frames: make_samples(
+                              seq, frames=frames, select=args.select, T_init=T0, params=p,
+                              edge=1.0)))
+    else:  # one rig: refined once on the split, measured on another split's frames
+        seqs = [load_sequence(p) for p in paths]
+        held = [load_sequence(p) for p in load_split(args.root, args.held_split)]
+        HP = np.vstack([truth_points(q, q.indices) for q in held])
+        units = [(f"{len(seqs)} {args.split} sequences pooled", seqs[0].calibration, HP,
+                  lambda T0, p: pool_samples(seqs, frames_per_sequence=args.pooled,
+                                             select=args.select, T_init=T0, params=p,
+                                             edge=1.0))]
+    for unit_name, c, HP, sample_fn in units:
         uv_true = project(HP, c).uv
         rng = np.random.default_rng(0)
         starts = [c.T_cam_lidar_coarse] + [perturb(c.T_cam_lidar, rng) for _ in
@@ -129,9 +161,7 @@ def main() -> int:
                 key = tuple(getattr(p, f) for f in SAMPLE_FIELDS)
                 if key not in made:
                     t0 = time.perf_counter()
-                    made[key] = (make_samples(seq, frames=frames, select=args.select,
-                                              T_init=T0, params=p, edge=1.0),
-                                 time.perf_counter() - t0)
+                    made[key] = (sample_fn(T0, p), time.perf_counter() - t0)
                 samples, t_samples = made[key]
                 r = rows[name]
                 try:
@@ -155,12 +185,18 @@ def main() -> int:
                 for rk, T in (("rep_b", T0), ("rep_a", T_out)):
                     r[rk].append(np.linalg.norm(project(HP, c, T_cam_lidar=T).uv - uv_true,
                                                  axis=1))
-        print(f"{seq.name}: done", flush=True)
+        print(f"{unit_name}: done", flush=True)
     fresh = subprocess.run([sys.executable, "-c", FRESH, str(paths[0]), str(args.frames)],
                            capture_output=True, text=True, check=True)
-    print(f"\n{len(paths)} sequences of {args.root}/{args.split} x (coarse + {args.trials} "
-          f"random starts up to 2 deg / 10 cm), first {args.frames} frames each, "
-          f"{args.select} points; reprojection on the other frames' obstacle points")
+    if args.pooled is None:
+        print(f"\n{len(paths)} sequences of {args.root}/{args.split} x (coarse + "
+              f"{args.trials} random starts up to 2 deg / 10 cm), first {args.frames} frames "
+              f"each, {args.select} points; reprojection on the other frames' obstacle points")
+    else:
+        print(f"\n{len(paths)} sequences of {args.root}/{args.split} pooled, {args.pooled} "
+              f"frames each, x (coarse + {args.trials} random starts up to 2 deg / 10 cm), "
+              f"{args.select} points; reprojection on every {args.held_split} frame's "
+              "obstacle points")
     print(f"{'':<22}" + "".join(f"{h:>8}" for h in AXES) + "   reproj px")
     out = {}
     for name, r in rows.items():
