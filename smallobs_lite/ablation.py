@@ -328,7 +328,8 @@ def _detector(name: str | None, cache: dict, settings: AblationSettings):
 
             # Trained on scenes of their own (no split contains them), as in notebook 02.
             scans, labels = lidar_only_scans(seed=1000, sequences=settings.conv1d_sequences)
-            cache["conv1d"] = train_conv1d(scans, labels, epochs=settings.conv1d_epochs)
+            cache["conv1d"] = train_conv1d(scans, labels, epochs=settings.conv1d_epochs,
+                                           threads=settings.train.threads)
         return cache["conv1d"]
     raise ValueError(f"detector: unknown {name!r}")
 

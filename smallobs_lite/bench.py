@@ -294,16 +294,20 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms")
         return 0
     if what == "segmenter":
+        import torch
+
         from .optional import TORCH_THREADS
 
-        # The default path (a fixed thread count), then as many threads as cores, in the
-        # same run: the ratio is what the fixed count costs or saves on this machine now.
-        counts = [TORCH_THREADS] + ([cores] if cores != TORCH_THREADS else [])
+        # The default path (a fixed thread count), then torch's own default count of this
+        # machine (its physical cores), in the same run: the ratio is what the fixed count
+        # costs or saves here now.
+        own = torch.get_num_threads()
+        counts = [TORCH_THREADS] + ([own] if own != TORCH_THREADS else [])
         rs = {n: bench_segmenter(frames, repeats, threads=n) for n in counts}
         r = rs[TORCH_THREADS]
         print(f"compact segmenter ({int(r['parameters']):,} parameters), CPU, {cores} cores, "
-              f"medians; torch threads {' | '.join(map(str, counts))} (the first is the "
-              "default):")
+              f"medians; torch threads {' | '.join(map(str, counts))} (the package's fixed "
+              "count first, then torch's own default here):")
         rows = (("inference 320x180, batch 1", "infer_batch1", "frame"),
                 ("inference 320x180, batch 8", "infer_batch8_per_frame", "frame"),
                 ("predict() (numpy in, classes out)", "predict_per_frame", "frame"),

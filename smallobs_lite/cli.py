@@ -341,7 +341,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import load_sequence, load_split
     from .files import atomic_write_bytes, encode_image
     from .segmenter.model import load_checkpoint
-    from .segmenter.runs import rebuild_inputs
+    from .segmenter.runs import checkpoint_threads, rebuild_inputs
     from .segmenter.train import predict, score_full_resolution
 
     run = Path(args.run).expanduser().resolve()
@@ -349,9 +349,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     root = _data_root(args.data) if args.data else Path(cfg["data"])
     seqs = [load_sequence(p) for p in load_split(root, args.split)]
     data = rebuild_inputs(seqs, cfg, str(run / "model.pt"), progress=True)
-    # with the thread count it was trained (and validated) with; older checkpoints: 1
-    threads = int((cfg.get("train") or {}).get("threads", 1))
-    preds = predict(model, data.x, threads=threads)
+    preds = predict(model, data.x, threads=checkpoint_threads(cfg))
     by_name = {s.name: s for s in seqs}
     save = Path(args.save_predictions).expanduser().resolve() if args.save_predictions else None
     # scored at full resolution against the real labels
@@ -611,8 +609,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--eval-every", type=int, default=None,
                         help=f"validation interval (default {tp.eval_every})")
         sp.add_argument("--threads", type=int, default=None,
-                        help=f"torch CPU threads (default {tp.threads}, fixed so that a seed "
-                        "gives the same network on every machine; another count gives "
+                        help=f"torch CPU threads (default {tp.threads}, fixed so that on the CPU a "
+                        "seed gives the same network on every machine; another count gives "
                         "another, equally valid, network)")
 
     sp = sub.add_parser("course-data", help="generate the course data set once (chapters "

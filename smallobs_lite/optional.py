@@ -11,21 +11,24 @@ import contextlib
 import ctypes
 import ctypes.util
 import functools
+import numbers
 import os
 
 __all__ = ["import_open3d", "import_torch", "has_numba", "torch_device", "torch_threads",
-           "TORCH_THREADS"]
+           "check_threads", "TORCH_THREADS"]
 
-#: torch's CPU threads while the segmenter and the Conv-1D baseline train and predict.
-#: A convolution splits its sums across threads, so the same network on the same input
-#: gives other float roundings with another count (1 and 2 threads: other logits, and
-#: after 20 training steps other weights), and training amplifies that: one fixed count
-#: gives the same network on every machine with the same CPU kind, however many cores
-#: it has or how busy it is. One thread, because on a 2-core machine that also runs
-#: another job, two threads made a training step 3x slower than one (the threads wait
-#: for each other); on an idle 2-core machine one thread takes 1.9x as long as two
-#: (``python -m smallobs_lite bench segmenter``). The extrinsics refinement's tensors
-#: are too small for torch to split (its result does not depend on the count).
+#: torch's CPU threads while the segmenter and the Conv-1D baseline train and predict on
+#: the CPU. A convolution splits its sums across threads, so the same network on the same
+#: input gives other float roundings with another count (1 and 2 threads: other logits,
+#: and after 20 training steps other weights), and training amplifies that: one fixed
+#: count gives the same network on every machine with the same CPU kind and torch build,
+#: however many cores it has or how busy it is. One thread, because on a 2-core machine
+#: that also runs another job two threads made 30 training steps about 3x slower than one
+#: (the threads wait for each other); on an idle 2-core machine one thread takes 1.8x as
+#: long per step as two (``python -m smallobs_lite bench segmenter``). On a CUDA device
+#: the network runs on the GPU and the count does not matter. The extrinsics
+#: refinement's tensors are too small for torch to split (its result does not depend on
+#: the count).
 TORCH_THREADS = 1
 
 
@@ -87,6 +90,14 @@ def torch_device(prefer: str | None = None) -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
+def check_threads(n, what: str = "threads") -> int:
+    """``n`` as an int if it is a whole number of at least 1, else ``ValueError`` naming
+    ``what`` (the argument or field)."""
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise ValueError(f"{what}: expected a whole number of threads, at least 1, got {n!r}")
+    return int(n)
+
+
 @contextlib.contextmanager
 def torch_threads(n: int | None = None):
     """Run torch's CPU operators on exactly ``n`` intra-op threads inside the block, then
@@ -96,9 +107,7 @@ def torch_threads(n: int | None = None):
     Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb``.
     """
     torch = import_torch()
-    n = TORCH_THREADS if n is None else n
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"threads: expected a whole number of at least 1, got {n!r}")
+    n = TORCH_THREADS if n is None else check_threads(n)
     before = torch.get_num_threads()
     if before != n:
         torch.set_num_threads(n)

@@ -30,6 +30,8 @@ import json
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
 
+from .optional import TORCH_THREADS, check_threads
+
 __all__ = [
     "Params",
     "LidarParams",
@@ -441,16 +443,15 @@ class TrainParams(Params):
                            "same seed with zero weights on the map, so rows of a table are "
                            "paired (they differ only by what the map adds)")
     factor: int = _f(4, "", "downscaling of the inputs (4: 1280x720 -> 320x180)")
-    threads: int = _f(1, "", "torch CPU threads while training and validating: the network "
-                      "depends on the count (float sums split across threads), so a fixed "
-                      "count gives the same network on every machine; 1 is also the fastest "
-                      "on a 2-core machine that runs another job")
+    threads: int = _f(TORCH_THREADS, "", "torch CPU threads while training and validating: "
+                      "on the CPU the network depends on the count (float sums split "
+                      "across threads), so a fixed count gives the same network on every "
+                      "machine of one CPU kind; 1 is also the fastest on a 2-core machine "
+                      "that runs another job")
 
     def validate(self) -> None:
-        self._positive("iters", "batch", "lr", "eval_every", "factor", "threads")
-        if not isinstance(self.threads, int):
-            raise ValueError(f"train.threads: expected a whole number of threads, got "
-                             f"{self.threads!r}")
+        self._positive("iters", "batch", "lr", "eval_every", "factor")
+        check_threads(self.threads, "train.threads")
         if self.crop is not None:
             c = tuple(self.crop)
             if len(c) != 2 or min(c) < 8:

@@ -88,7 +88,7 @@ def _segment(frame, calib, checkpoint: Path, history_frames):
 
     from .segmenter.inputs import _network_input
     from .segmenter.model import load_checkpoint
-    from .segmenter.runs import inputs_of
+    from .segmenter.runs import checkpoint_threads, inputs_of
     from .segmenter.train import predict
 
     model, cfg = load_checkpoint(checkpoint)
@@ -111,7 +111,7 @@ def _segment(frame, calib, checkpoint: Path, history_frames):
             pipe(past)
         cm = pipe(frame)
     x = _network_input(frame.image, cm, kw["factor"])
-    pred = predict(model, x[None])[0]
+    pred = predict(model, x[None], threads=checkpoint_threads(cfg))[0]
     H, W = frame.image.shape[:2]
     return cv2.resize(pred, (W, H), interpolation=cv2.INTER_NEAREST), kind, cfg
 

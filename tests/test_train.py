@@ -115,15 +115,33 @@ def test_a_seed_gives_the_same_network_whatever_torch_threads_the_process_has():
     assert hist["params"]["threads"] == TORCH_THREADS
 
 
-def test_thread_counts_are_checked_and_named():
+def test_thread_counts_are_checked_named_and_restored():
+    import argparse
+
+    import torch
+
+    from smallobs_lite.cli import _train_params
+    from smallobs_lite.lidar.baselines import Conv1DDetector
     from smallobs_lite.optional import torch_threads
     from smallobs_lite.params import TrainParams
 
-    for bad in (0, 1.5, True):
-        with pytest.raises(ValueError, match="train.threads"):
+    for bad in (0, 1.5, 2.0, True, "2"):
+        with pytest.raises(ValueError, match=r"train\.threads"):
             TrainParams(threads=bad)
         with pytest.raises(ValueError, match="threads"), torch_threads(bad):
             pass
+        with pytest.raises(ValueError, match=r"Conv1DDetector\.threads"):
+            Conv1DDetector(model=None, threads=bad)
+    with torch_threads(np.int64(1)) as n:  # a numpy integer is a whole number too
+        assert n == 1 and torch.get_num_threads() == 1
+    before = torch.get_num_threads()
+    other = 2 if before == 1 else 1
+    with pytest.raises(RuntimeError, match="inside"), torch_threads(other):
+        assert torch.get_num_threads() == other
+        raise RuntimeError("inside")
+    assert torch.get_num_threads() == before  # restored after an error too
+    args = argparse.Namespace(params=None, iters=None, eval_every=None, threads=3)
+    assert _train_params(args).threads == 3  # --threads reaches the training
 
 
 def test_the_setup_cell_fixes_torch_threads():

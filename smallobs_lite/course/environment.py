@@ -141,8 +141,10 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
     ----------
     seed : int
         Seeds Python's ``random``, numpy's legacy global generator and torch, and fixes
-        torch's CPU threads to ``optional.TORCH_THREADS`` (a network's float roundings
-        depend on the count, so a chapter's numbers would otherwise differ by machine).
+        torch's CPU threads to ``optional.TORCH_THREADS`` for the whole kernel (a network's
+        float roundings depend on the count, so a chapter's numbers would otherwise differ
+        by machine; the synthetic renderer sets its own count, so making the course data
+        in a kernel stays as fast).
     verbose : bool
         Print the report.
     strict : bool

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..optional import import_torch, torch_threads
+from ..optional import check_threads, import_torch, torch_threads
 from ..params import LidarParams, resolve
 from .breakpoints import ring_scan
 from .road import fit_plane_ransac, ground_plane, road_mask
@@ -159,6 +159,10 @@ class Conv1DDetector:
     #: the same probabilities on every machine.
     threads: int | None = None
 
+    def __post_init__(self):
+        if self.threads is not None:
+            self.threads = check_threads(self.threads, "Conv1DDetector.threads")
+
     def probabilities(self, points) -> np.ndarray:
         torch = import_torch()
         feat, cell = range_image(points)
@@ -218,6 +222,8 @@ def train_conv1d(scans, labels, epochs: int = 15, lr: float = 3e-3, seed: int = 
     import_torch()
     if len(scans) == 0 or len(scans) != len(labels):
         raise ValueError("train_conv1d: give as many label arrays as scans (at least one)")
+    if threads is not None:
+        threads = check_threads(threads, "train_conv1d: threads")
     with torch_threads(threads):
         return _train_conv1d(scans, labels, epochs, lr, seed, width, val_fraction, progress,
                              threads)

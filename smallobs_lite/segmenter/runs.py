@@ -18,7 +18,7 @@ from ..params import MethodParams, TrainParams
 from .inputs import SegmentationSet, build_set
 
 __all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs", "reference_checkpoint",
-           "calibration_frames"]
+           "calibration_frames", "checkpoint_threads"]
 
 #: Extrinsics choices of a run: each sequence's calib.json ``T_cam_lidar``, its
 #: ``T_cam_lidar_coarse``, or "refined": one ``T_cam_lidar`` per sequence stored in the
@@ -52,6 +52,18 @@ def run_config(train: SegmentationSet, params: TrainParams, history: dict | None
     if history is not None:
         cfg.update(select=history["select"], best_iteration=history["best_iteration"])
     return cfg
+
+
+def checkpoint_threads(cfg: dict, source: str = "checkpoint") -> int:
+    """The torch CPU thread count a run was trained and validated with, to predict with
+    the same (``TrainParams.threads``). A configuration written before the field existed
+    has none: such runs trained on torch's default count of their machine, which the file
+    does not record, and are predicted on the package's fixed count
+    (``optional.TORCH_THREADS``)."""
+    from ..optional import TORCH_THREADS, check_threads
+
+    n = (cfg.get("train") or {}).get("threads")
+    return TORCH_THREADS if n is None else check_threads(n, f"{source}: train.threads")
 
 
 def inputs_of(cfg: dict, source: str = "checkpoint") -> dict:

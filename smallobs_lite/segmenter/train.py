@@ -102,8 +102,9 @@ def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
             threads: int | None = None) -> np.ndarray:
     """Class predictions (N, h, w) uint8 for inputs (N, C, h, w).
 
-    One frame at a time by default: on 2 CPU cores a batch of 8 ran at 16 frames/s and
-    single frames at 20 (``python -m smallobs_lite bench segmenter``). ``threads``: torch's
+    One frame at a time by default: on one thread of a 2-core machine a batch of 8 ran at
+    14 frames/s and single frames at 19 (``python -m smallobs_lite bench segmenter``; two
+    threads: 25 and 37). ``threads``: torch's
     CPU threads (default :data:`smallobs_lite.optional.TORCH_THREADS`, a fixed count so
     that the same model and input give the same classes on every machine)."""
     from ..optional import torch_threads

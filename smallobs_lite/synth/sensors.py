@@ -167,6 +167,16 @@ def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: i
     exposure : overall brightness factor (None: the world's, drawn per sequence).
     timings : optional dict that receives "raycast" and "shading" seconds.
     """
+    from ..optional import torch_threads
+
+    # The shading's element-wise kernels give the same image on any thread count; they
+    # use every core of this process even where ``sol.setup()`` fixed torch to one thread
+    # for the networks (a chapter that makes the course data in its kernel).
+    with torch_threads(NTHREADS):
+        return _render_camera(world, T_world_cam, K, width, height, exposure, timings)
+
+
+def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> CameraImage:
     import time
 
     import cv2

@@ -57,6 +57,7 @@ from smallobs_lite.extrinsics.refine import (
     perturb,
     pool_samples,
     refine_extrinsics,
+    same_rig,
 )
 from smallobs_lite.geometry import project
 from smallobs_lite.params import RefineParams
@@ -141,8 +142,14 @@ def main() -> int:
                               seq, frames=frames, select=args.select, T_init=T0, params=p,
                               edge=1.0)))
     else:  # one rig: refined once on the split, measured on another split's frames
+        if args.held_split == args.split:
+            raise SystemExit(f"--held-split {args.held_split}: the same split as --split; "
+                             "its frames would score the refinement that used them")
         seqs = [load_sequence(p) for p in paths]
         held = [load_sequence(p) for p in load_split(args.root, args.held_split)]
+        # one true T scores every held-out point: the sequences must be one rig
+        same_rig([q.calibration for q in seqs + held], names=[q.name for q in seqs + held],
+                 start="T_cam_lidar")
         HP = np.vstack([truth_points(q, q.indices) for q in held])
         units = [(f"{len(seqs)} {args.split} sequences pooled", seqs[0].calibration, HP,
                   lambda T0, p: pool_samples(seqs, frames_per_sequence=args.pooled,
@@ -225,7 +232,8 @@ def main() -> int:
                                          "refined": [float(np.median(ra)),
                                                      float(np.percentile(ra, 90))] if len(ra)
                                          else None}}
-    print(f"first refinement in a fresh process (imports, samples, refine): "
+    print(f"first refinement in a fresh process (imports, samples, refine; one sequence, "
+          f"{args.frames} frames): "
           f"{float(fresh.stdout.strip().splitlines()[-1]):.1f} s")
     if args.json:
         with open(args.json, "w") as fh:
