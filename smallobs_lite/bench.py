@@ -94,21 +94,56 @@ print(t1 - t0, t3 - t2, t4 - t3)
 """
 
 
-def bench_first_call(repeats: int = 3) -> dict[str, float]:
-    """The default stage's first call in a fresh process (what a one-off user waits for):
-    import time, first ``run_frame`` (frame read excluded) and the second one; medians
-    over ``repeats`` processes."""
+_FIRST_PREDICT = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+import torch
+from smallobs_lite.segmenter.model import CompactSegmenter
+from smallobs_lite.segmenter.train import predict
+t1 = time.perf_counter()
+torch.manual_seed(0)
+model = CompactSegmenter(4)
+x = np.random.default_rng(0).random((1, 4, 180, 320), dtype=np.float32)
+t2 = time.perf_counter()
+predict(model, x)
+t3 = time.perf_counter()
+predict(model, x)
+t4 = time.perf_counter()
+print(t1 - t0, t3 - t2, t4 - t3)
+"""
+
+
+def _fresh_medians(script: str, repeats: int) -> np.ndarray:
+    """Run ``script`` in ``repeats`` fresh interpreters; the median of each number it
+    prints."""
     import subprocess
     import sys
 
     rows = []
     for _ in range(repeats):
-        out = subprocess.run([sys.executable, "-c", _FIRST_CALL], capture_output=True,
+        out = subprocess.run([sys.executable, "-c", script], capture_output=True,
                              text=True, timeout=300, check=True).stdout.split()
         rows.append([float(v) for v in out])
-    med = np.median(np.array(rows), axis=0)
+    return np.median(np.array(rows), axis=0)
+
+
+def bench_first_call(repeats: int = 3) -> dict[str, float]:
+    """The default stage's first call in a fresh process (what a one-off user waits for):
+    import time, first ``run_frame`` (frame read excluded) and the second one; medians
+    over ``repeats`` processes."""
+    med = _fresh_medians(_FIRST_CALL, repeats)
     return {"import": float(med[0]), "first_run_frame": float(med[1]),
             "second_run_frame": float(med[2])}
+
+
+def bench_first_predict(repeats: int = 3) -> dict[str, float]:
+    """The segmenter's first ``predict`` in a fresh process (default path, one 4 x 180 x
+    320 frame): import time (torch included), first and second call; medians over
+    ``repeats`` processes."""
+    med = _fresh_medians(_FIRST_PREDICT, repeats)
+    return {"import": float(med[0]), "first_predict": float(med[1]),
+            "second_predict": float(med[2])}
 
 
 def bench_temporal(repeats: int = 3) -> dict[str, float]:
@@ -320,5 +355,9 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
             print(f"  {label:<36} {cells} ms per {per}{ratio}")
         print(f"  -> the recipe's {r['iters']:.0f} steps in "
               f"{r['iters'] * r['train_step'] / 60:.1f} min (+ validation) by default")
+        f = bench_first_predict()
+        print(f"  a fresh process (median of 3): imports (torch included) "
+              f"{f['import'] * 1e3:.0f} ms, first predict() of one frame "
+              f"{f['first_predict'] * 1e3:.0f} ms, second {f['second_predict'] * 1e3:.0f} ms")
         return 0
     raise ValueError(f"unknown benchmark {what!r}")
