@@ -33,10 +33,12 @@ defaults of :class:`~smallobs_lite.params.RefineParams` were chosen on its train
 diagnosing failed runs of its validation and test splits (``trim_rounds``), ``--trials 6``,
 and of the test split of the seed-1 set (the option ``max_range_m``, its value from a
 statistic of the training and validation samples). The measurement on sequences they were
-not chosen on is a set generated with a seed not looked at:
+not chosen on is a set generated with another seed (2 and 3 were measured so; a next change
+is measured on seed 4):
 
-    python -m smallobs_lite synth --preset course --seed 2 --out DIR
+    python -m smallobs_lite synth --preset course --seed 3 --out DIR
     python tests/bench/calibration_accuracy.py --root DIR --split test
+    python tests/bench/calibration_accuracy.py --root DIR --split train --pooled 8
 """
 
 from __future__ import annotations
@@ -121,8 +123,8 @@ def main() -> int:
 
         args.root = str(course_data())
     variants = _variants(args.variants)
-    if args.sequences is None:
-        args.sequences = None if args.pooled is not None else 4
+    if args.sequences is None and args.pooled is None:
+        args.sequences = 4
     paths = load_split(args.root, args.split)[: args.sequences]
     rows = {v: {"before": [], "after": [], "sigma_z": [], "rep_b": [], "rep_a": [],
                 "samples_s": [], "refine_s": [], "refused": 0} for v in variants}
