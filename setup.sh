@@ -91,6 +91,13 @@ if [ "$MODE" = test ] && ! command -v chromium >/dev/null 2>&1; then
   apt_install chromium || say "could not install chromium: sudo apt-get install -y chromium"
 fi
 
+# 5. The cross-CPU test runs the generator on an emulated CPU without AVX2 (qemu's user
+#    mode): install it when we can; without it that one test fails and names the command.
+if [ "$MODE" = test ] && [ "$(uname -m)" = x86_64 ] && ! command -v qemu-x86_64 >/dev/null 2>&1; then
+  say "installing qemu-user for the cross-CPU test"
+  apt_install qemu-user || say "could not install qemu-user: sudo apt-get install -y qemu-user"
+fi
+
 cd "$ROOT"
 case "$MODE" in
   env) say "environment ready: $VENV" ;;

@@ -56,6 +56,14 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare_data(args: argparse.Namespace) -> int:
+    from .synth.compare import compare_data
+
+    cmp = compare_data(args.reference, args.other)
+    print(cmp.summary())
+    return 1 if cmp.violations else 0
+
+
 def _parse_frames(text: str | None, seq) -> list[int] | None:
     if text is None:
         return None
@@ -586,12 +594,20 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--preset", default="samples", help=f"one of: {', '.join(PRESETS)} "
                     "(default: samples)")
     sp.add_argument("--seed", type=int, default=0, help="random seed (default 0); the same "
-                    "seed gives byte-identical files")
+                    "seed gives byte-identical files on one machine, the same data "
+                    "(compare-data) on any")
     sp.add_argument("--frames", type=int, default=None, help="frames per sequence "
                     "(default: the preset's)")
     sp.add_argument("--overwrite", action="store_true", help="replace existing sequences")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_synth)
+
+    sp = sub.add_parser("compare-data", help="do two generated data folders hold the same "
+                        "data? (labels and scans identical, images and poses within the "
+                        "cross-CPU bounds); exit 1 if not")
+    sp.add_argument("reference", help="e.g. data_samples")
+    sp.add_argument("other", help="e.g. a folder made by synth --preset samples")
+    sp.set_defaults(func=_cmd_compare_data)
 
     tp, ab = TrainParams(), AblationSettings()
 

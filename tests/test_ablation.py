@@ -236,3 +236,12 @@ def test_pooled_calibration_needs_one_rig_and_per_sequence_skips_its_frames():
                                  refine=RefineParams(max_iters=10))
     per = refine_split_extrinsics(seqs, calib_frames=2, refine=RefineParams(max_iters=10))
     assert {n: e["frames"] for n, e in per.items()} == {s.name: s.indices[:2] for s in seqs}
+
+
+def test_the_committed_record_regenerates_its_tables():
+    """results/ablation.md is results/ablation.json formatted: the same text on every
+    machine (no computation; the record's numbers are the machine's that made it)."""
+    from smallobs_lite.data.paths import REPO_ROOT
+
+    record = json.loads((REPO_ROOT / "results" / "ablation.json").read_text())
+    assert format_tables(record) == (REPO_ROOT / "results" / "ablation.md").read_text()

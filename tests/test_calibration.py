@@ -231,3 +231,29 @@ def test_segment_centres_are_zero_at_the_true_extrinsics():
     assert np.median(np.abs(shifted)) > 2.5, shifted
     slack = packed.terms(Kt, torch.tensor(c.T_cam_lidar)).slack.numpy()
     assert slack.min() > -1.0  # inside up to the pixel-centre rasterisation
+
+
+def test_the_refinement_ends_alike_on_another_cpu(tmp_path):
+    """torch's kernels for other instruction sets round the loss's float sums otherwise,
+    and 600 Adam steps with trimming carry that on: the refined extrinsics are not
+    bit-identical across CPUs. Bound: a fifth of the refinement's accuracy targets
+    (0.1 deg per axis, 2 cm), i.e. 0.02 deg and 0.2 cm between this process and one whose
+    libraries run their plainest kernels (measured on a sample sequence: 0.002 deg and
+    0.04 cm)."""
+    import subprocess
+    import sys
+
+    from smallobs_lite.cli import main
+    from smallobs_lite.cpu import narrowed_dispatch_env
+    from smallobs_lite.data.paths import sample_sequence
+    from smallobs_lite.extrinsics.refine import axis_errors
+
+    seq = str(sample_sequence("test", 0).path)
+    assert main(["calibrate", seq, "--out", str(tmp_path / "here.json")]) == 0
+    subprocess.run([sys.executable, "-m", "smallobs_lite", "calibrate", seq, "--out",
+                    str(tmp_path / "narrowed.json")], env=narrowed_dispatch_env(),
+                   capture_output=True, text=True, timeout=600, check=True)
+    here, other = (Calibration.load(tmp_path / f"{n}.json").T_cam_lidar
+                   for n in ("here", "narrowed"))
+    err = axis_errors(here, other)
+    assert err[:3].max() <= 0.02 and err[3:].max() <= 0.2, err

@@ -14,7 +14,7 @@ import smallobs_lite
 ROOT = Path(smallobs_lite.__file__).resolve().parent
 #: The stages in import order: a module may import its own group and the groups above it.
 LAYERS = [
-    {"params", "optional", "files", "geometry"},
+    {"params", "optional", "files", "geometry", "cpu"},
     {"data"},
     {"lidar"},
     {"maps"},

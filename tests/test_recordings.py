@@ -14,6 +14,7 @@ import pytest
 
 import smallobs_lite as sol
 from smallobs_lite.cli import main
+from smallobs_lite.cpu import narrowed_dispatch_env
 from smallobs_lite.data import (
     T_CAM_LIDAR_AXES,
     VLP16_ELEVATIONS_DEG,
@@ -50,9 +51,11 @@ print(h.hexdigest())
 """
 
 
-def test_every_sample_frame_repeats_across_calls_and_processes():
-    """Planes, road, segments and maps: identical on every call and in a second process
-    (Open3D's threaded RANSAC gave different planes on 13 of these 40 frames)."""
+def test_every_sample_frame_repeats_across_calls_processes_and_cpus():
+    """Planes, road, segments and maps: identical on every call, and in a second process
+    whose numpy, OpenBLAS, OpenCV and numba run their plainest kernels (another CPU's
+    roundings; Open3D's threaded RANSAC once gave different planes on 13 of these 40
+    frames). Bit-identical, floats included: the stage's sums run in a fixed order."""
     differ = 0
     h = hashlib.sha256()
     for sp in ("train", "val", "test"):
@@ -68,7 +71,8 @@ def test_every_sample_frame_repeats_across_calls_and_processes():
                     h.update(np.ascontiguousarray(x).tobytes())
     assert differ == 0
     other = subprocess.run([sys.executable, "-c", DIGEST], capture_output=True, text=True,
-                           timeout=300, check=True).stdout.strip()
+                           env=narrowed_dispatch_env(), timeout=300, check=True
+                           ).stdout.strip()
     assert other == h.hexdigest()
 
 

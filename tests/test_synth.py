@@ -122,6 +122,8 @@ def test_obstacle_kinds_and_sizes(tiny):
 
 
 def test_same_seed_same_bytes_other_seed_differs(tmp_path):
+    """Byte-identical on one machine (across CPUs: the rule of synth.compare, tested in
+    test_samples.py)."""
     a = generate(tmp_path / "a", preset="tiny", frames=2, seed=5, progress=False)[0]
     b = generate(tmp_path / "b", preset="tiny", frames=2, seed=5, progress=False)[0]
     c = generate(tmp_path / "c", preset="tiny", frames=2, seed=6, progress=False)[0]

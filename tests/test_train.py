@@ -87,7 +87,10 @@ def test_seeds_are_paired_across_inputs():
 
 def test_a_seed_gives_the_same_network_whatever_torch_threads_the_process_has():
     """A convolution splits its sums across torch's threads, so the network would differ
-    with the machine's core count; training and prediction run on a fixed count."""
+    with the machine's core count; training and prediction run on a fixed count. This
+    is a promise for one machine (or one CPU kind): on another CPU the same seed trains
+    another network, as the kernels round otherwise (what stays the same is tested by
+    test_reference_checkpoints_classify_the_samples_alike_on_another_cpu)."""
     import torch
 
     from smallobs_lite.optional import TORCH_THREADS
@@ -157,3 +160,44 @@ def test_the_setup_cell_fixes_torch_threads():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True).stdout.split()
     assert out == ["1", "1", "True"]
+
+
+def _reference_predictions(path) -> None:
+    """Classes of the 24 sample test frames by each reference checkpoint, saved to an npz."""
+    from smallobs_lite.data import load_sequence
+    from smallobs_lite.segmenter.model import load_checkpoint
+    from smallobs_lite.segmenter.runs import rebuild_inputs, reference_checkpoint
+    from smallobs_lite.segmenter.train import predict
+
+    seqs = [load_sequence(p) for p in load_split(samples_root(), "test")]
+    out = {}
+    for c in ("rgb", "rgb+cm", "rgb+cm+tp"):
+        model, cfg = load_checkpoint(reference_checkpoint(c))
+        out[c] = predict(model, rebuild_inputs(seqs, cfg, own_calibration=True).x)
+    np.savez(path, **out)
+
+
+def test_reference_checkpoints_classify_the_samples_alike_on_another_cpu(tmp_path):
+    """Across CPUs a network's logits differ in their last bits (torch's and oneDNN's
+    kernels per instruction set); a pixel's class can only flip where two logits tie to
+    that precision. Bound: 0.01 % of the pixels of the 24 sample test frames, for each
+    reference checkpoint, with torch, MKL, numpy and OpenCV on their plainest kernels in
+    a child process against this one (measured: none)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from smallobs_lite.cpu import narrowed_dispatch_env
+
+    root = Path(__file__).resolve().parent.parent
+    code = ("import sys; sys.path.insert(0, sys.argv[2]); "
+            "from tests.test_train import _reference_predictions as f; f(sys.argv[1])")
+    subprocess.run([sys.executable, "-c", code, str(tmp_path / "narrowed.npz"), str(root)],
+                   env=narrowed_dispatch_env(), capture_output=True, text=True, timeout=600,
+                   check=True)
+    _reference_predictions(tmp_path / "here.npz")
+    here, narrowed = np.load(tmp_path / "here.npz"), np.load(tmp_path / "narrowed.npz")
+    for c in ("rgb", "rgb+cm", "rgb+cm+tp"):
+        a, b = here[c], narrowed[c]
+        assert a.shape == b.shape == (24, 180, 320)
+        assert np.count_nonzero(a != b) <= 1e-4 * a.size, c

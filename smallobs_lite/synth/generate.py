@@ -48,7 +48,7 @@ from .world import OBSTACLE_KINDS, build_world
 __all__ = ["SequenceSpec", "PRESETS", "generate", "generate_sequence", "write_manifest",
            "verify_manifest", "GENERATOR_VERSION", "lidar_only_scans"]
 
-GENERATOR_VERSION = "3"
+GENERATOR_VERSION = "4"
 FRAME_DT = 0.1  # [s], one VLP-16 turn at 10 Hz
 
 

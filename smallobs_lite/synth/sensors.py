@@ -12,6 +12,12 @@ Camera model: an ideal pinhole (undistorted, like the ZED's rectified left image
 Lambertian shading with a sun, ray-traced shadows on the ground, world-anchored
 texture so that patches look the same from frame to frame (template matching needs it).
 
+Same data on any CPU: the ray caster's inputs (ray origins and directions, the scene's
+vertices) are snapped to power-of-two grids (:func:`smallobs_lite.synth.world.snap`) and
+the ray directions are rotated by products that are exact in float64, so what a ray hits
+(labels, instances, LiDAR returns and ranges) does not depend on the CPU's math kernels;
+only the shading's last float bits do (a grey level on a few pixels of a frame).
+
 Explained in ``notebooks/01_tour_of_the_data.ipynb``.
 """
 
@@ -22,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..data.rings import VLP16_FIRING_ORDER_DEG, VLP16_LASER_TO_RING
-from .world import NTHREADS, TEX_GROUND, World
+from .world import DIRECTION_STEP, NTHREADS, POSITION_STEP_M, TEX_GROUND, World, snap
 
 __all__ = ["VLP16", "LidarScan", "simulate_vlp16", "CameraImage", "render_camera",
            "vlp16_directions", "full_sweep"]
@@ -50,8 +56,8 @@ def vlp16_directions(sensor: VLP16 = VLP16(), start_azimuth_deg: float = 180.0):
 
     Returns
     -------
-    dirs : (F * 16, 3) float64; laser : (F * 16,) laser id 0..15 (firing order);
-    firing : (F * 16,) firing index 0..F-1.
+    dirs : (F * 16, 3) float64, snapped to :data:`~smallobs_lite.synth.world.DIRECTION_STEP`;
+    laser : (F * 16,) laser id 0..15 (firing order); firing : (F * 16,) firing index 0..F-1.
     """
     F = sensor.firings
     az = np.radians(start_azimuth_deg + sensor.azimuth_step_deg * np.arange(F))
@@ -59,7 +65,19 @@ def vlp16_directions(sensor: VLP16 = VLP16(), start_azimuth_deg: float = 180.0):
     A = np.repeat(-az, 16)  # clockwise spin: atan2(y, x) decreases with firing index
     E = np.tile(el, F)
     dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], axis=1)
-    return dirs, np.tile(np.arange(16), F), np.repeat(np.arange(F), 16)
+    return snap(dirs, DIRECTION_STEP), np.tile(np.arange(16), F), np.repeat(np.arange(F), 16)
+
+
+def _snapped_pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and translation of a 4x4 pose snapped to the ray grids: a direction on
+    the grid times this rotation is exact in float64 (22-bit by 22-bit products, sums
+    below 2^2), whatever kernel or summation order computes it."""
+    return snap(T[:3, :3], DIRECTION_STEP), snap(T[:3, 3], POSITION_STEP_M)
+
+
+def _dot3(a, b):
+    """Row-wise dot product of (N, 3) arrays in one fixed order (no CPU-chosen kernel)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
 @dataclass
@@ -76,18 +94,19 @@ def simulate_vlp16(world: World, T_world_lidar: np.ndarray, rng: np.random.Gener
     """Cast one VLP-16 sweep from pose ``T_world_lidar`` (4x4) into ``world``."""
     o3d = _o3d()
     dirs_l, laser, _ = vlp16_directions(sensor)
-    R, t = T_world_lidar[:3, :3], T_world_lidar[:3, 3]
-    dirs_w = dirs_l @ R.T
+    R, t = _snapped_pose(T_world_lidar)
+    dirs_w = dirs_l @ R.T  # exact: see _snapped_pose
     rays = np.concatenate([np.broadcast_to(t, dirs_w.shape), dirs_w], axis=1).astype(np.float32)
     hit = world.scene.cast_rays(o3d.core.Tensor(rays), nthreads=NTHREADS)
-    t_hit = hit["t_hit"].numpy().astype(np.float64)
+    t_caster = hit["t_hit"].numpy().astype(np.float64)
     gid = hit["geometry_ids"].numpy().astype(np.int64)
-    normal = hit["primitive_normals"].numpy().astype(np.float64)
-    found = np.isfinite(t_hit)
+    found = np.isfinite(t_caster)
+    t_hit, normal = world.exact_hits(t, dirs_w, gid, hit["primitive_ids"].numpy().astype(
+        np.int64), found, t_caster)
     gid = np.where(found, gid, world.table["miss"])
     r = t_hit + rng.normal(0.0, sensor.range_sigma, t_hit.shape)
     r = np.round(r / sensor.range_resolution) * sensor.range_resolution
-    cos_inc = np.abs(np.sum(normal * dirs_w, axis=1))
+    cos_inc = np.abs(_dot3(normal, dirs_w))
     refl = world.table["reflectivity"][gid]
     # Weak, grazing and far returns are lost more often than strong ones.
     p_loss = sensor.dropout + 0.4 * np.clip((np.where(found, r, 0) - 50.0) / 50.0, 0, 1) * (
@@ -96,7 +115,7 @@ def simulate_vlp16(world: World, T_world_lidar: np.ndarray, rng: np.random.Gener
     keep &= rng.random(t_hit.shape) >= p_loss
     intensity = np.clip(np.round(100.0 * refl * (0.3 + 0.7 * cos_inc)
                                  + rng.normal(0, 1.5, t_hit.shape)), 0, 255)
-    xyz = dirs_l * r[:, None]
+    xyz = dirs_l * np.where(found, r, 0.0)[:, None]  # misses (inf) are dropped by keep
     pts = np.column_stack([xyz, intensity, VLP16_LASER_TO_RING[laser]])[keep].astype(np.float32)
     return LidarScan(points=pts, label=world.table["label"][gid[keep]],
                      instance=world.table["instance"][gid[keep]])
@@ -138,7 +157,8 @@ _RAY_CACHE: dict[tuple, np.ndarray] = {}
 
 
 def _camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Unit ray directions (H*W, 3) float32 in the camera frame, cached per camera."""
+    """Unit ray directions (H*W, 3) float64 in the camera frame, snapped to
+    :data:`~smallobs_lite.synth.world.DIRECTION_STEP`, cached per camera."""
     key = (tuple(np.round(K.ravel(), 9)), width, height)
     d = _RAY_CACHE.get(key)
     if d is None:
@@ -146,7 +166,7 @@ def _camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
                            np.arange(height, dtype=np.float64))
         d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
         d = d.reshape(-1, 3)
-        d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+        d = snap(d / np.sqrt(_dot3(d, d))[:, None], DIRECTION_STEP)
         if len(_RAY_CACHE) > 4:
             _RAY_CACHE.clear()
         _RAY_CACHE[key] = d
@@ -183,12 +203,13 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
 
     o3d = _o3d()
     t0 = time.perf_counter()
-    R = T_world_cam[:3, :3].astype(np.float32)
-    t = T_world_cam[:3, 3].astype(np.float32)
+    R, t = _snapped_pose(T_world_cam)
+    t = t.astype(np.float32)
     import torch
 
-    d_cam = _camera_rays(K, width, height)
-    D = torch.from_numpy(d_cam) @ torch.from_numpy(R).T  # world ray directions (N, 3)
+    # World ray directions (N, 3): exact in float64 (see _snapped_pose), then float32.
+    # In torch, not numpy: OpenBLAS's threads would spin on the cores the ray caster needs.
+    D = (torch.from_numpy(_camera_rays(K, width, height)) @ torch.from_numpy(R.T)).float()
     rays = torch.cat([torch.from_numpy(t).expand_as(D), D], dim=1).numpy()
     hit = world.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=NTHREADS)
     t_hit = hit["t_hit"].numpy()
@@ -207,9 +228,8 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     dx, dy, dz = D[:, 0], D[:, 1], D[:, 2]
     px, py, pz = t_safe * dx + float(t[0]), t_safe * dy + float(t[1]), t_safe * dz + float(t[2])
     # One gather of a packed per-geometry table instead of one per attribute.
-    colour = np.power(tab["rgb"], 1 / 2.2).astype(np.float32) * np.float32(255.0)
-    colour[tab["miss"]] = np.float32(255.0) * np.power(
-        np.array([0.55, 0.70, 0.92], np.float32), np.float32(1 / 2.2))
+    colour = _srgb255(tab["rgb"])
+    colour[tab["miss"]] = _srgb255(np.array([0.55, 0.70, 0.92], np.float32))
     packed = np.column_stack([colour, tab["texture"], tab["tex_kind"] == TEX_GROUND,
                               tab["label"], tab["instance"]]).astype(np.float32)
     per_px = torch.index_select(torch.from_numpy(packed), 0, gid_t)
@@ -229,8 +249,8 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     # Lambert term with normals turned towards the camera.
     n_t = torch.from_numpy(n)
     sun = torch.from_numpy(world.sun.astype(np.float32))
-    ndotd = (n_t * D).sum(1)
-    ndots = n_t @ sun
+    ndotd = _dot3(n_t, D)  # its sign decides the lit side: one summation order
+    ndots = n_t[:, 0] * sun[0] + n_t[:, 1] * sun[1] + n_t[:, 2] * sun[2]
     diffuse = torch.clamp(torch.where(ndotd > 0, -ndots, ndots), min=0)
     # Camouflaged obstacles (the asphalt's texture kind on an obstacle) are shaded like the
     # road around them: only their outline, cast shadow and the LiDAR give them away.
@@ -270,6 +290,15 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
         timings["raycast"] = timings.get("raycast", 0.0) + (t1 - t0)
         timings["shading"] = timings.get("shading", 0.0) + (time.perf_counter() - t1)
     return CameraImage(image=img, label=label, instance=inst, depth=depth)
+
+
+def _srgb255(rgb: np.ndarray) -> np.ndarray:
+    """255 * rgb^(1/2.2), float32, through the C library's pow (numpy's own kernel for
+    the power differs between AVX-512 and other CPUs in the last bit)."""
+    import math
+
+    flat = [255.0 * math.pow(float(c), 1 / 2.2) for c in np.asarray(rgb).ravel()]
+    return np.array(flat, dtype=np.float32).reshape(np.shape(rgb))
 
 
 def _sample_grid(grid: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -29,6 +29,9 @@ __all__ = [
     "World",
     "SceneParams",
     "build_world",
+    "snap",
+    "POSITION_STEP_M",
+    "DIRECTION_STEP",
 ]
 
 #: The eight obstacle kinds: label value = 2 + index. Sizes are (length, width, height)
@@ -57,8 +60,31 @@ ROAD_RGB = np.array([0.30, 0.30, 0.31])
 NTHREADS = max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                else (os.cpu_count() or 1))
 
+#: Grids onto which every coordinate the ray caster receives is rounded (:func:`snap`):
+#: positions [m] (mesh vertices, ray origins) and unit directions (rays, the sun). Both
+#: are powers of two, so a snapped value is exact in float32 and products of snapped
+#: values are exact in float64.
+POSITION_STEP_M = 2.0 ** -14  # 61 um
+DIRECTION_STEP = 2.0 ** -21  # 4.8e-7: 0.05 mm at 100 m
+
 # Texture kinds: how the world-anchored noise is looked up at a hit point.
 TEX_GROUND, TEX_VERTICAL = 0, 1
+
+
+def snap(x, step: float) -> np.ndarray:
+    """``x`` rounded to the nearest multiple of ``step`` (a power of two), float64.
+
+    The scene's geometry comes from sines, cosines and small matrix products, whose last
+    bit depends on the CPU (numpy's AVX-512 kernels and OpenBLAS's per-CPU kernels round
+    otherwise than their AVX2 ones). Rounding to a grid 10^8 times coarser than those
+    differences before the ray caster decides what a ray hits gives it the same input on
+    any CPU, so labels, instances and LiDAR returns come out identical. A value changes
+    only if it lies within one float64 rounding of a grid midpoint: a chance of about
+    1e-9 per coordinate.
+
+    Explained in ``notebooks/00_setup_check.ipynb``.
+    """
+    return np.round(np.asarray(x, dtype=np.float64) / step) * step
 
 
 @dataclass
@@ -157,19 +183,64 @@ class World:
     shadow: np.ndarray | None = None  # (H, W) float32 1 lit / 0 shadow on the ground grid
     shadow_origin: tuple[float, float] = (0.0, 0.0)  # world (x, y) of cell (0, 0) [m]
     shadow_cell: float = 0.1  # [m]
+    #: (T, 3, 3) float64 corners of every triangle (snapped, as the ray caster has them),
+    #: the triangles of geometry g from row ``first_triangle[g]``.
+    corners: np.ndarray | None = None
+    first_triangle: np.ndarray | None = None  # (G + 1,) int64
+
+    def exact_hits(self, origin: np.ndarray, dirs: np.ndarray, gid: np.ndarray,
+                   pid: np.ndarray, found: np.ndarray, t_caster: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Distance and unit normal of each hit, recomputed in float64 from its triangle.
+
+        The ray caster (Embree) computes the hit distance in float32, and its kernels for
+        other instruction sets (AVX without FMA, AVX2) round it otherwise: the LiDAR's
+        2 mm range quantisation then flips for a few returns per scan. Which triangle a
+        ray hits is decided by the caster; where it lies along the ray is computed here
+        with the snapped corners, in one fixed order, the same on every CPU.
+
+        Parameters
+        ----------
+        origin : (3,) ray origin, on the position grid [m]. dirs : (N, 3) float64 ray
+        directions (not normalised: the distance is in units of their length).
+        gid, pid : (N,) geometry and primitive ids from the caster. found : (N,) bool.
+        t_caster : (N,) the caster's distances (kept where the plane gives none).
+
+        Returns
+        -------
+        t : (N,) float64, inf where nothing was hit; normal : (N, 3) float64 unit normals
+        (either orientation), zero where nothing was hit.
+        """
+        t = np.full(len(found), np.inf)
+        normal = np.zeros((len(found), 3))
+        idx = self.first_triangle[gid[found]] + pid[found]
+        c = self.corners[idx]
+        e1, e2 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]  # exact: corners on a 2^-14 grid
+        n = np.stack([e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1],
+                      e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2],
+                      e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]], axis=1)
+        d = dirs[found]
+        w = c[:, 0] - origin
+        tp = (n[:, 0] * w[:, 0] + n[:, 1] * w[:, 1] + n[:, 2] * w[:, 2]) / (
+            n[:, 0] * d[:, 0] + n[:, 1] * d[:, 1] + n[:, 2] * d[:, 2])
+        good = np.isfinite(tp) & (tp > 0)
+        t[found] = np.where(good, tp, t_caster[found])
+        length = np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])
+        normal[found] = n / np.where(length > 0, length, 1.0)[:, None]
+        return t, normal
 
 
 def _shadow_map(scene, o3d, route: Route, sun: np.ndarray, margin: float = 25.0,
                 cell: float = 0.1):
     """Sun visibility on a ground grid around the route (the scene is static, so the
     shadows on the ground are computed once per sequence, not per pixel per frame)."""
-    lo = route.xy.min(0) - margin
-    hi = route.xy.max(0) + margin
+    lo = snap(route.xy.min(0) - margin, POSITION_STEP_M)
+    hi = snap(route.xy.max(0) + margin, POSITION_STEP_M)
     nx, ny = (np.ceil((hi - lo) / cell)).astype(int)
     gx, gy = np.meshgrid(lo[0] + cell * np.arange(nx), lo[1] + cell * np.arange(ny))
     rays = np.empty((gx.size, 6), dtype=np.float32)
     rays[:, 0], rays[:, 1], rays[:, 2] = gx.ravel(), gy.ravel(), 0.01
-    rays[:, 3:] = sun
+    rays[:, 3:] = sun  # snapped by _Scene.sun
     occ = scene.test_occlusions(o3d.core.Tensor.from_numpy(rays), nthreads=NTHREADS).numpy()
     return (~occ).astype(np.float32).reshape(ny, nx), (float(lo[0]), float(lo[1])), cell
 
@@ -283,15 +354,19 @@ class _Builder:
         self.o3d = o3d
         self.scene = o3d.t.geometry.RaycastingScene()
         self.table = SceneTable()
+        self.corners: list[np.ndarray] = []  # per geometry: (T, 3, 3) snapped vertices
 
     def add(self, verts, tris, label, rgb, texture=0.06, tex_kind=TEX_VERTICAL,
             reflectivity=0.2, instance=0):
         o3d = self.o3d
+        verts = snap(verts, POSITION_STEP_M)
+        tris = np.asarray(tris, dtype=np.int32)
         mesh = o3d.t.geometry.TriangleMesh()
-        mesh.vertex.positions = o3d.core.Tensor(np.asarray(verts, dtype=np.float32))
-        mesh.triangle.indices = o3d.core.Tensor(np.asarray(tris, dtype=np.int32))
+        mesh.vertex.positions = o3d.core.Tensor(verts.astype(np.float32))
+        mesh.triangle.indices = o3d.core.Tensor(tris)
         gid = self.scene.add_triangles(mesh)
         assert gid == len(self.table.label)
+        self.corners.append(verts[tris])
         t = self.table
         t.label.append(label)
         t.instance.append(instance)
@@ -515,7 +590,8 @@ class _Scene:
     def sun(self) -> np.ndarray:
         el = np.radians(self.rng.uniform(*self.p.sun_elevation_deg))
         az = self.rng.uniform(0, 2 * np.pi)
-        return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        return snap([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)],
+                    DIRECTION_STEP)
 
     def lighting(self) -> tuple[float, float, float]:
         """(ambient, direct, exposure) of the sequence."""
@@ -556,4 +632,5 @@ def build_world(rng: np.random.Generator, *, length: float, curbs: bool, curvy: 
                  obstacles=obstacles, curbs=curbs, curb_height=sc.curb_h, sun=sun,
                  noise=noise, num_geometries=len(sc.b.table.label), ambient=ambient,
                  direct=direct, exposure=exposure, shadow=shadow, shadow_origin=origin,
-                 shadow_cell=cell)
+                 shadow_cell=cell, corners=np.concatenate(sc.b.corners),
+                 first_triangle=np.cumsum([0] + [len(c) for c in sc.b.corners]))
