@@ -182,7 +182,8 @@ def test_reference_checkpoints_classify_the_samples_alike_on_another_cpu(tmp_pat
     kernels per instruction set); a pixel's class can only flip where two logits tie to
     that precision. Bound: 0.01 % of the pixels of the 24 sample test frames, for each
     reference checkpoint, with torch, MKL, numpy and OpenCV on their plainest kernels in
-    a child process against this one (measured: none)."""
+    a child process against this one (measured: none; on an emulated CPU without AVX2,
+    qemu-x86_64 -cpu SandyBridge, none either)."""
     import subprocess
     import sys
     from pathlib import Path
