@@ -49,8 +49,9 @@ from .params import LidarParams, MethodParams, RefineParams, TrainParams
 
 __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
            "format_tables", "refine_split_extrinsics", "refine_pooled_extrinsics",
-           "CALIBRATIONS", "instance_distance", "config_params",
-           "instance_identity", "reference_coverage", "row_interval"]
+           "CALIBRATIONS", "instance_distance", "config_params", "instance_meta",
+           "instance_identity", "reference_coverage", "row_interval", "curve_thresholds",
+           "SUBSETS", "CURVE_LEVELS", "BANDS", "unpack_bits"]
 
 #: Input configurations: name -> build_set arguments (extrinsics "refined": the run's
 #: refinement, one T per sequence name; pooled, the same T for all).
@@ -95,8 +96,11 @@ PAPER: dict[str, tuple] = {
 }
 
 METRICS = ("idr", "ifdr", "pdr", "miou")
-#: Also summarised over seeds when present: IDR on instances the LiDAR map covers or not.
-SPLIT_METRICS = ("idr_covered", "idr_uncovered")
+#: Also summarised over seeds when present: false components per frame at the operating
+#: point, IDR beyond the LiDAR's reach and on every instance, on the in-range instances
+#: the LiDAR map covers or not and on camouflaged or visible ones.
+SPLIT_METRICS = ("false_per_frame", "idr_beyond", "idr_all", "idr_covered", "idr_uncovered",
+                 "idr_camouflaged", "idr_visible")
 
 
 @dataclass(frozen=True)
@@ -174,6 +178,51 @@ def instance_identity(seq, k: int):
         return (seq.name, int(np.bincount(ids).argmax()) if ids.size else 0)
 
     return key
+
+
+#: Distance bands [m] of the record's by-distance tables: to 80 m, beyond the LiDAR's
+#: 60 m reach, where only the camera sees an obstacle.
+BANDS = tuple((lo, lo + 10) for lo in range(0, 80, 10))
+
+
+def instance_meta(seq, k: int, label: np.ndarray, covered: np.ndarray | None,
+                  reach_m: float) -> list[dict]:
+    """What is known about each ground-truth instance of frame ``k`` (4-connected
+    components of the label's obstacle mask, in scipy's order): ``distance`` [m],
+    ``in_range`` (within ``reach_m`` of the LiDAR, the headline's instances), ``covered``
+    (the LiDAR map above 0.5 on one of its pixels), ``key`` (the physical obstacle) and
+    ``camouflaged`` (the asphalt's look). Real data without ground truth: distance NaN,
+    every instance in range, key and camouflage None."""
+    from .data.labels import obstacle_instances, to_three_classes
+    from .data.truth import obstacles, visible_instances
+
+    ids, n = obstacle_instances(to_three_classes(label) == 2)
+    cov = [None] * n
+    if covered is not None and n:
+        cov = (np.bincount(ids[np.asarray(covered, bool)], minlength=n + 1)[1:] > 0).tolist()
+    if not has_truth(seq):
+        return [{"distance": float("nan"), "in_range": True, "covered": cov[i], "key": None,
+                 "camouflaged": None} for i in range(n)]
+    inst, visible = visible_instances(seq, k)
+    table = obstacles(seq)
+    on = ids > 0
+    # The synthetic obstacle under each component: the majority of its instance pixels.
+    comp, syn = ids[on].astype(np.int64), inst[on].astype(np.int64)
+    key = comp * (int(syn.max(initial=0)) + 1) + syn
+    u, cnt = np.unique(key[syn > 0], return_counts=True)
+    best: dict[int, tuple[int, int]] = {}
+    for kk, c in zip(u.tolist(), cnt.tolist(), strict=True):
+        ci, si = divmod(kk, int(syn.max(initial=0)) + 1)
+        if c > best.get(ci, (0, 0))[0]:
+            best[ci] = (c, si)
+    out = []
+    for i in range(1, n + 1):
+        sid = best.get(i, (0, 0))[1]
+        d = visible.get(sid, float("nan"))
+        out.append({"distance": float(d), "in_range": bool(np.isfinite(d) and d < reach_m),
+                    "covered": cov[i - 1], "key": [seq.name, int(sid)],
+                    "camouflaged": bool(table[sid]["camouflaged"]) if sid in table else None})
+    return out
 
 
 def reference_coverage(seqs, truth_keys, method: MethodParams, refined: dict) -> dict:
@@ -341,7 +390,10 @@ def config_params(config: dict, method: MethodParams) -> MethodParams:
     return method
 
 
-def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache: dict):
+def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache: dict,
+           validation: bool = False):
+    """The inputs of one configuration; a validation split also keeps its full-resolution
+    labels and marks the instances within the LiDAR's reach (scored as test is)."""
     from .segmenter.inputs import build_set
 
     kw = dict(config)
@@ -352,8 +404,19 @@ def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache:
         ext = None
     det = _detector(kw.pop("detector", None), cache, settings)
     kw.pop("sigma", None)
-    return build_set(seqs, kw.pop("input"), config_params(config, settings.method),
-                     factor=settings.train.factor, extrinsics=ext, detector=det, **kw)
+    data = build_set(seqs, kw.pop("input"), config_params(config, settings.method),
+                     factor=settings.train.factor, extrinsics=ext, detector=det,
+                     full_labels=validation, **kw)
+    if validation:
+        key = ("in-range", id(seqs))
+        if key not in cache:
+            by_name = {q.name: q for q in seqs}
+            reach = settings.method.lidar.max_range
+            cache[key] = [np.array([m["in_range"] for m in instance_meta(
+                by_name[name], k, lab, None, reach)], bool)
+                for (name, k), lab in zip(data.frames, data.labels, strict=True)]
+        data.instance_select = cache[key]
+    return data
 
 
 def _save_reference(out: Path, name: str, model, train, hist: dict,
@@ -392,12 +455,88 @@ def _save_reference(out: Path, name: str, model, train, hist: dict,
                        (json.dumps(curve, indent=1) + "\n").encode())
 
 
-def _score(model, data, truth, threads: int) -> dict:
-    from .segmenter.train import predict, score_full_resolution
+def _in_range(meta: dict) -> bool:
+    return bool(meta["in_range"])
 
-    # A calibration frame has no entry in ``truth``: it is never scored. The test frames
-    # are predicted with the training's thread count (as its validation was).
-    return score_full_resolution(predict(model, data.x, threads=threads), data.frames, truth)
+
+def _bits(flags) -> str:
+    return np.packbits(np.asarray(flags, bool)).tobytes().hex()
+
+
+def unpack_bits(text: str, n: int) -> np.ndarray:
+    """The (n,) bool flags that the record stores as hex (``detected_at``)."""
+    return np.unpackbits(np.frombuffer(bytes.fromhex(text), np.uint8))[:n].astype(bool)
+
+
+def _score(model, data, truth, threads: int, point) -> dict:
+    """One trained network on the test split, at its validation operating point.
+
+    ``truth`` : {(sequence, frame): (label, instance meta)}; frames without an entry
+    (calibration frames) are never scored. The headline counts the instances within the
+    LiDAR's reach; the record keeps every instance's detection, the detections at each
+    threshold of the curve (``detected_at``) and, for comparison with earlier records,
+    the arg-max scores by the paper's rule (``argmax``)."""
+    from .evaluation.operating import PointScore, _frame_counts, classes_of
+    from .evaluation.segmentation import SegmentationMetrics
+    from .segmenter.train import predict_logits
+
+    # The test frames are predicted with the training's thread count (as its validation).
+    z = predict_logits(model, data.x, threads=threads)
+    ps = PointScore(point)
+    legacy = SegmentationMetrics()
+    for key, lg in zip(data.frames, z, strict=True):
+        if key not in truth:
+            continue
+        label, meta = truth[key]
+        ps.add(lg, label, meta)
+        legacy.add(classes_of(lg, label.shape, None), label)
+    res = ps.result(keep=_in_range)
+    records = res.pop("records")
+    nan = float("nan")
+
+    def rate(sel) -> float:
+        v = [r["detected"] for r in records if sel(r)]
+        return float(np.mean(v)) if v else nan
+
+    rng = [r for r in records if r["in_range"]]
+    res.update({
+        "idr_beyond": rate(lambda r: not r["in_range"]),
+        "idr_all": rate(lambda r: True),
+        "idr_covered": rate(lambda r: r["in_range"] and r["covered"] is True),
+        "idr_uncovered": rate(lambda r: r["in_range"] and r["covered"] is False),
+        "idr_camouflaged": rate(lambda r: r["in_range"] and r["camouflaged"] is True),
+        "idr_visible": rate(lambda r: r["in_range"] and r["camouflaged"] is False),
+        "instances_in_range": len(rng),
+        "idr_by_band": [{"band": f"{lo}-{hi} m",
+                         "instances": sum(lo <= r["distance"] < hi for r in records),
+                         "idr": rate(lambda r, lo=lo, hi=hi: lo <= r["distance"] < hi)}
+                        for lo, hi in BANDS],
+        "instance_detected": [int(r["detected"]) for r in records],
+        "instance_records": [{k: r.get(k) for k in ("key", "distance", "covered",
+                                                   "camouflaged", "in_range")}
+                             for r in records],
+        "detected_at": {f"{t:g}": _bits(np.concatenate(
+            [_frame_counts(fs, ti, point.min_pixels, ps.min_precision)[0]
+             for fs in ps.sweeps])) for ti, t in enumerate(ps.thresholds)},
+    })
+    old = legacy.result()
+    res["argmax"] = {"idr": old["idr"], "ifdr": old["ifdr"], "pdr": old["pdr"],
+                     "miou": old["miou"]}
+    return res
+
+
+def _point_of(model, hist: dict, val, train: TrainParams):
+    """The kept iterate's operating point, chosen on validation (by the selection itself,
+    or afterwards for a run selected at the arg-max)."""
+    from .evaluation.operating import OperatingPoint
+    from .segmenter.train import validate_at_point
+
+    if hist.get("operating_point") is not None:
+        return OperatingPoint.from_dict(hist["operating_point"])
+    point = validate_at_point(model, val, threads=train.threads,
+                              budget=train.budget)["operating_point"]
+    hist["operating_point"] = point
+    return OperatingPoint.from_dict(point)
 
 
 def _summary(runs: list[dict]) -> dict:
@@ -412,38 +551,81 @@ def _summary(runs: list[dict]) -> dict:
     return out
 
 
-def row_interval(record: dict, config: str, subset: str = "all", minus: str | None = None,
-                 resamples: int = 2000) -> tuple[float, float, float]:
-    """IDR of a row (mean over seeds) on the test instances ``subset`` ("all", "covered"
-    or "uncovered" by the Image + CM map), with a 95 % bootstrap interval over physical
-    obstacles; with ``minus``, the paired difference to another row (the same obstacles
-    resampled for both). Returns (estimate, low, high); NaN without the records.
+#: The instance subsets of the record's interval tables: name -> (label, selector on an
+#: instance record). "in range" is the headline's.
+SUBSETS = {
+    "in range": ("within the LiDAR's reach", lambda i: i.get("in_range", True)),
+    "beyond": ("beyond it", lambda i: i.get("in_range", True) is False),
+    "covered": ("in range, covered by the map", lambda i: i.get("in_range", True)
+                and i["covered"] is True),
+    "uncovered": ("in range, not covered", lambda i: i.get("in_range", True)
+                  and i["covered"] is False),
+    "camouflaged": ("in range, camouflaged", lambda i: i.get("in_range", True)
+                    and i.get("camouflaged") is True),
+    "visible": ("in range, not camouflaged", lambda i: i.get("in_range", True)
+                and i.get("camouflaged") is False),
+    "all": ("every instance", lambda i: True),
+}
+
+
+def _detections(record: dict, config: str, threshold=None) -> np.ndarray | None:
+    """(seeds, instances) detections of a row at its operating point, or at ``threshold``
+    per seed (a list, one threshold each) from the curve's stored detections."""
+    runs = record["results"][config]["runs"]
+    if not runs or "instance_detected" not in runs[0]:
+        return None
+    if threshold is None:
+        return np.array([r["instance_detected"] for r in runs], dtype=np.float64)
+    n = len(runs[0]["instance_detected"])
+    return np.array([unpack_bits(r["detected_at"][f"{t:g}"], n) for r, t in
+                     zip(runs, threshold, strict=True)], dtype=np.float64)
+
+
+def row_interval(record: dict, config: str, subset: str = "in range",
+                 minus: str | None = None, resamples: int = 2000, threshold=None
+                 ) -> tuple[float, float, float]:
+    """IDR of a row (mean over its seeds) on the test instances of ``subset`` (a key of
+    :data:`SUBSETS`), with a 95 % hierarchical bootstrap interval over seeds and physical
+    obstacles (:func:`~smallobs_lite.evaluation.segmentation.bootstrap_seeds_obstacles`);
+    with ``minus``, the paired difference to another row (the same seeds and obstacles
+    resampled for both). ``threshold`` : one threshold per seed, to read the row on its
+    curve instead of at its operating point. Returns (estimate, low, high); NaN without
+    the records.
 
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
     """
-    inst = record.get("instances") or []
-    res = record["results"]
+    from .evaluation.segmentation import bootstrap_seeds_obstacles
+
     nan = (float("nan"),) * 3
-
-    def rate(c):
-        runs = res[c]["runs"]
-        if not runs or "instance_detected" not in runs[0]:
-            return None
-        return np.mean([r["instance_detected"] for r in runs], axis=0)
-
-    a = rate(config)
-    b = rate(minus) if minus else None
-    if a is None or not inst or (minus and b is None) or inst[0]["key"] is None:
+    inst = record.get("instances") or []
+    if subset not in SUBSETS:
+        raise ValueError(f"subset: expected one of {list(SUBSETS)}, got {subset!r}")
+    a = _detections(record, config, threshold)
+    b = _detections(record, minus) if minus else None
+    if a is None or not inst or (minus and b is None) or inst[0].get("key") is None:
         return nan
-    sel = np.array([subset == "all" or (i["covered"] is (subset == "covered"))
-                    for i in inst])
+    sel = np.array([bool(SUBSETS[subset][1](i)) for i in inst])
     if not sel.any():
         return nan
-    from .evaluation.segmentation import bootstrap_mean
+    keys = [tuple(i["key"]) for i, s_ in zip(inst, sel, strict=True) if s_]
+    return bootstrap_seeds_obstacles(a[:, sel], keys, None if b is None else b[:, sel],
+                                     resamples)
 
-    d = a - b if minus else a
-    return bootstrap_mean([(tuple(i["key"]), v) for i, s_, v in zip(inst, sel, d, strict=True)
-                           if s_], resamples)
+
+#: False components per frame at which the record reads every row's curve.
+CURVE_LEVELS = (0.25, 0.5, 1.0, 2.0, 4.0)
+
+
+def curve_thresholds(record: dict, config: str, level: float) -> list[float] | None:
+    """Per seed, the threshold of the row's curve with the highest in-range IDR within
+    ``level`` false components per frame (None when a seed's curve never gets there)."""
+    out = []
+    for r in record["results"][config]["runs"]:
+        ok = [c for c in r.get("curve", []) if c["false_per_frame"] <= level]
+        if not ok:
+            return None
+        out.append(max(ok, key=lambda c: (np.nan_to_num(c["idr"]), c["threshold"]))["threshold"])
+    return out
 
 
 def _labelled(seq) -> list[int]:
@@ -526,14 +708,13 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
                          if s.calibration == "per-sequence" else
                          f"{root / 'test'}: no labelled test frame")
     covered = reference_coverage(splits["test"], truth, s.method, refined)
+    reach = s.method.lidar.max_range
     for seq in splits["test"]:
-        has_gt = has_truth(seq)
         for k in _labelled(seq):
             if (seq.name, int(k)) in truth:
-                truth[(seq.name, int(k))] = (
-                    seq.read_frame(k).label, instance_distance(seq, k) if has_gt else None,
-                    covered[(seq.name, int(k))],
-                    instance_identity(seq, k) if has_gt else None)
+                label = seq.read_frame(k).label
+                truth[(seq.name, int(k))] = (label, instance_meta(
+                    seq, k, label, covered[(seq.name, int(k))], reach))
     cache: dict = {}
     results: dict = {}
     instances: list = []
@@ -543,7 +724,8 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         """The seed's RGB network (trained once, shared by every row of that seed)."""
         if seed not in bases:
             if "rgb-sets" not in cache:
-                cache["rgb-sets"] = {sp: _build(CONFIGS["rgb"], q, s, refined, cache)
+                cache["rgb-sets"] = {sp: _build(CONFIGS["rgb"], q, s, refined, cache,
+                                                validation=sp == "val")
                                      for sp, q in splits.items() if sp != "test"}
             rgb = cache["rgb-sets"]
             model, hist = train_segmenter(rgb["train"], rgb["val"], s.base, seed=seed,
@@ -554,7 +736,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
 
     for name in s.configs:
         t = time.perf_counter()
-        sets = {sp: _build(CONFIGS[name], seqs, s, refined, cache)
+        sets = {sp: _build(CONFIGS[name], seqs, s, refined, cache, validation=sp == "val")
                 for sp, seqs in splits.items()}
         t_build = time.perf_counter() - t
         runs = []
@@ -566,7 +748,8 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
                                           progress=progress, init_model=init)
             if base_hist is not None:
                 hist["base"] = base_hist
-            r = _score(model, sets["test"], truth, s.train.threads)
+            point = _point_of(model, hist, sets["val"], s.train)
+            r = _score(model, sets["test"], truth, s.train.threads, point)
             if out is not None and seed == 0 and name in s.checkpoints:
                 _save_reference(Path(out), name, model, sets["train"], hist, s, refined)
             inst = r.pop("instance_records")
@@ -668,12 +851,14 @@ def _interval_tables(record: dict) -> list[str]:
     lines = ["## IDR with 95 % intervals over physical obstacles", "",
              f"{len(inst)} test instance-frames of {n_obst} physical obstacles; "
              f"{n_cov} of them covered by the Image + CM row's LiDAR map (a pixel above "
-             "0.5). Intervals: bootstrap over obstacles (an obstacle's frames are resampled "
-             "together), detections averaged over the seeds.", "",
+             "0.5). Intervals: hierarchical bootstrap over the seeds (their networks are a "
+             "sample of what the recipe trains) and the physical obstacles (an obstacle's "
+             "frames are resampled together).", "",
              "| row | IDR, all | IDR, covered | IDR, not covered |", "|---|---|---|---|"]
     for c in res:
         lines.append(f"| {c} | " + " | ".join(_ci(row_interval(record, c, sub))
-                                              for sub in ("all", "covered", "uncovered")) + " |")
+                                              for sub in ("all", "covered", "uncovered"))
+                     + " |")
     if "rgb" in res:
         lines += ["", "Paired difference to the Image row (the same obstacles and seeds):", "",
                   "| row − Image | all | covered | not covered |", "|---|---|---|---|"]
@@ -743,6 +928,110 @@ def _calibration_line(s: dict) -> str:
             "extrinsics and are never scored")
 
 
+def _at_point(record: dict) -> bool:
+    """True for a record scored at operating points (the others: at the arg-max)."""
+    runs = next(iter(record["results"].values()))["runs"]
+    return bool(runs) and "operating_point" in runs[0]
+
+
+def _point_intro(record: dict) -> str:
+    s = record["settings"]
+    t = _train_settings(s)
+    inst = record.get("instances") or []
+    n_in = sum(1 for i in inst if i.get("in_range", True))
+    reach = s.get("method", {}).get("lidar", {}).get("max_range", 60.0)
+    return (f"Every row is scored at its **operating point**, chosen on the validation "
+            f"split by the same rule for all: the obstacle threshold (softmax, logits "
+            f"upsampled bilinearly to full resolution) and the minimum component size "
+            f"with the highest validation IDR within {t.get('budget', 1.0):g} false "
+            f"obstacle component(s) per frame; a predicted component counts as a detection "
+            f"when at least 5 % of it lies on obstacles. IDR, false components per frame, "
+            f"PDR and mIoU are read there; iFDR is the paper's (components touching no "
+            f"obstacle). The headline counts the {n_in} test instance-frames within the "
+            f"LiDAR's {reach:g} m reach; the {len(inst) - n_in} beyond it have their own "
+            f"column. Intervals: 95 %, hierarchical bootstrap over seeds and physical "
+            f"obstacles.")
+
+
+def _point_rows(res: dict, rows: list) -> list[str]:
+    out = ["| method | IDR | false / frame | iFDR | PDR | mIoU | IDR beyond reach | "
+           "paper IDR / iFDR / PDR / mIoU |", "|---|---|---|---|---|---|---|---|"]
+    for lab, c in rows:
+        paper = " / ".join("–" if v is None else f"{v:g}" for v in PAPER[c])
+        sigma = res[c].get("params", {}).get("confidence", {}).get("sigma")
+        if sigma is not None and "σ" in lab:
+            lab = re.sub(r"σ [0-9.]+", f"σ {sigma:g}", lab)
+        cells = [_pm(res[c], k) for k in ("idr", "false_per_frame", "ifdr", "pdr", "miou",
+                                           "idr_beyond")]
+        out.append(f"| {lab} | " + " | ".join(cells) + f" | {paper} |")
+    return out
+
+
+def _point_tables(record: dict) -> list[str]:
+    """Intervals by subset, paired differences, the curves, bands, operating points and
+    the arg-max scores of the same networks (what the earlier protocol reported)."""
+    res = record["results"]
+    inst = record.get("instances") or []
+    lines: list[str] = []
+    if inst and inst[0].get("key") is not None:
+        subs = [k for k in SUBSETS if k != "all"]
+        lines += ["## IDR with 95 % intervals (seeds and physical obstacles)", "",
+                  "| row | " + " | ".join(
+                      f"{SUBSETS[k][0]} ({sum(1 for i in inst if SUBSETS[k][1](i))})"
+                      for k in subs) + " |", "|---|" + "---|" * len(subs)]
+        for c in res:
+            lines.append(f"| {c} | " + " | ".join(_ci(row_interval(record, c, k))
+                                                  for k in subs) + " |")
+        if "rgb" in res:
+            lines += ["", "Paired difference to the Image row (the same seeds and obstacles "
+                      "resampled for both):", "",
+                      "| row − Image | " + " | ".join(SUBSETS[k][0] for k in subs) + " |",
+                      "|---|" + "---|" * len(subs)]
+            for c in res:
+                if c != "rgb":
+                    lines.append(f"| {c} | " + " | ".join(
+                        _ci(row_interval(record, c, k, minus="rgb")) for k in subs) + " |")
+        table1 = [c for _, c in TABLES["Table 1 (inputs)"] if c in res]
+        lines += ["", "## The curves: IDR within a false-component budget", "",
+                  "Each network's threshold swept at its minimum component size (test "
+                  "split, in-range instances): the IDR of the best threshold within each "
+                  "budget, mean over seeds [95 % interval]. Figure: `froc.png`.", "",
+                  "| row | " + " | ".join(f"≤ {v:g} / frame" for v in CURVE_LEVELS) + " |",
+                  "|---|" + "---|" * len(CURVE_LEVELS)]
+        for c in table1 + [c for c in res if c not in table1]:
+            cells = []
+            for v in CURVE_LEVELS:
+                th = curve_thresholds(record, c, v)
+                cells.append("–" if th is None else _ci(row_interval(record, c,
+                                                                     threshold=th)))
+            lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    bands, n, rows = _band_rows(res, "idr")
+    if bands:
+        lines += ["", "## IDR by distance band (mean over seeds)", "",
+                  "| row | " + " | ".join(f"{b} ({k})" for b, k in zip(bands, n, strict=True))
+                  + " |", "|---|" + "---|" * len(bands)] + rows
+    lines += ["", "## Operating points (chosen on validation; mean over seeds)", "",
+              "| row | threshold | min component px | val IDR | val false / frame |",
+              "|---|---|---|---|---|"]
+    for c, e in res.items():
+        pts = [r["operating_point"] for r in e["runs"]]
+        lines.append(f"| {c} | " + " | ".join(
+            f"{np.mean([p_[k] for p_ in pts]):.{d}f}" for k, d in
+            (("threshold", 2), ("min_pixels", 0), ("val_idr", 3),
+             ("val_false_per_frame", 2))) + " |")
+    lines += ["", "## The same networks at their arg-max (the earlier protocol)", "",
+              "Every instance, the paper's rule (an instance is detected by any predicted "
+              "pixel), predictions upsampled nearest: what the record reported before it "
+              "scored at operating points.", "",
+              "| row | IDR | iFDR | PDR | mIoU |", "|---|---|---|---|---|"]
+    for c, e in res.items():
+        am = [r["argmax"] for r in e["runs"]]
+        lines.append(f"| {c} | " + " | ".join(
+            f"{np.mean([a[k] for a in am]):.3f} ± {np.std([a[k] for a in am]):.3f}"
+            for k in METRICS) + " |")
+    return lines + [""]
+
+
 def format_tables(record: dict) -> str:
     """The markdown tables (mean ± std over seeds, the paper's numbers beside)."""
     s = record["settings"]
@@ -759,9 +1048,15 @@ def format_tables(record: dict) -> str:
              "dataset.", "",
              f"Made by `{_command(s)}`" + (f" at commit {record['code']}."
                                              if record.get("code") else "."), ""]
+    point = _at_point(record)
+    if point:
+        lines += [_point_intro(record), ""]
     for title, rows in TABLES.items():
         rows = [(lab, c) for lab, c in rows if c in res]
         if not rows:
+            continue
+        if point:
+            lines += [f"## {title}", ""] + _point_rows(res, rows) + [""]
             continue
         lines += [f"## {title}", "",
                   "| method | IDR | iFDR | PDR | mIoU | paper IDR / iFDR / PDR / mIoU |",
@@ -774,7 +1069,7 @@ def format_tables(record: dict) -> str:
             lines.append(f"| {lab} | " + " | ".join(_pm(res[c], k) for k in METRICS) +
                          f" | {paper} |")
         lines.append("")
-    lines += _interval_tables(record)
+    lines += _point_tables(record) if point else _interval_tables(record)
     ext = record.get("extrinsics", {})
     errs = [(e["error_before"], e["error_after"]) for e in ext.values() if "error_after" in e]
     pooled = next((e["pooled"] for e in ext.values() if "pooled" in e), None)

@@ -326,7 +326,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     kw = dict(factor=tp.factor, extrinsics=EXTRINSICS[args.extrinsics],
               temporal=args.temporal, progress=True)
     train = build_set(load_split(root, "train"), args.input, method, **kw)
-    val = build_set(load_split(root, "val"), args.input, method, **kw)
+    val = build_set(load_split(root, "val"), args.input, method, full_labels=True, **kw)
     model, hist = train_segmenter(train, val, tp, seed=args.seed, progress=True)
     # Everything the inputs depend on, so that evaluate rebuilds them the same way.
     config = run_config(train, tp, hist, extrinsics=args.extrinsics, temporal=args.temporal,
@@ -347,37 +347,53 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .data import load_sequence, load_split
+    from .evaluation.operating import PointScore
     from .files import atomic_write_bytes, encode_image
     from .segmenter.model import load_checkpoint
-    from .segmenter.runs import checkpoint_threads, rebuild_inputs
-    from .segmenter.train import predict, score_full_resolution
+    from .segmenter.runs import checkpoint_threads, operating_point, rebuild_inputs
+    from .segmenter.train import predict_logits, score_full_resolution
 
     run = Path(args.run).expanduser().resolve()
     model, cfg = load_checkpoint(run / "model.pt")
+    point = operating_point(cfg, str(run / "model.pt"))
     root = _data_root(args.data) if args.data else Path(cfg["data"])
     seqs = [load_sequence(p) for p in load_split(root, args.split)]
     data = rebuild_inputs(seqs, cfg, str(run / "model.pt"), progress=True)
-    preds = predict(model, data.x, threads=checkpoint_threads(cfg))
+    logits = predict_logits(model, data.x, threads=checkpoint_threads(cfg))
     by_name = {s.name: s for s in seqs}
     save = Path(args.save_predictions).expanduser().resolve() if args.save_predictions else None
-    # scored at full resolution against the real labels
-    truth = {(name, k): (by_name[name].read_frame(k).label, None) for name, k in data.frames}
 
     def save_png(key, full):
         atomic_write_bytes(save / key[0] / f"{key[1]:010d}.png", encode_image(full))
 
-    res = score_full_resolution(preds, data.frames, truth,
-                                on_frame=save_png if save is not None else None)
+    # scored at full resolution against the real labels
+    if point is None:  # a checkpoint made before operating points: its arg-max
+        truth = {(name, k): (by_name[name].read_frame(k).label, None) for name, k in data.frames}
+        res = score_full_resolution(logits.argmax(1).astype("uint8"), data.frames, truth,
+                                    on_frame=save_png if save is not None else None)
+        how = "full (arg-max upsampled nearest: the checkpoint records no operating point)"
+    else:
+        score = PointScore(point)
+        for (name, k), lg in zip(data.frames, logits, strict=True):
+            classes = score.add(lg, by_name[name].read_frame(k).label)
+            if save is not None:
+                save_png((name, k), classes)
+        res = score.result()
+        res.pop("records")
+        how = ("full (logits upsampled bilinearly), at the checkpoint's operating point: "
+               f"p(obstacle) >= {point.threshold:g}, components of {point.min_pixels} px "
+               "or more")
     res.update({"split": args.split, "input": cfg["input"], "frames": len(data),
-                "data": str(root), "resolution": "full (predictions upsampled, nearest)",
+                "data": str(root), "resolution": how,
                 "extrinsics": cfg.get("extrinsics", "calib"), "temporal": cfg.get("temporal"),
                 "params": {"method": None if data.params is None else data.params.to_dict(),
                            "train": cfg.get("train")}})
     out = run / f"metrics_{args.split}.json"
     atomic_write_bytes(out, (json.dumps(res, indent=1) + "\n").encode())
-    print(f"{cfg['input']} on {args.split} ({len(data)} frames): IDR {res['idr']:.3f} "
-          f"(per-frame {res['idr_per_frame']:.3f}), iFDR {res['ifdr']:.3f}, PDR "
-          f"{res['pdr']:.3f}, mIoU {res['miou']:.3f} -> {out}")
+    extra = "" if point is None else f", {res['false_per_frame']:.2f} false components/frame"
+    print(f"{cfg['input']} on {args.split} ({len(data)} frames), {how}: IDR {res['idr']:.3f}"
+          f"{extra}, iFDR {res['ifdr']:.3f}, PDR {res['pdr']:.3f}, mIoU {res['miou']:.3f} "
+          f"-> {out}")
     return 0
 
 

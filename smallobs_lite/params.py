@@ -425,7 +425,8 @@ class TrainParams(Params):
     lr: float = _f(2e-3, "", "learning rate (start of the cosine schedule)")
     schedule: str = _f("cosine", "", "cosine (to 0 at iters) or constant",
                        choices=("cosine", "constant"))
-    eval_every: int = _f(100, "iterations", "validation interval")
+    eval_every: int = _f(50, "iterations", "validation interval (each one chooses the "
+                         "operating point on validation and scores the iterate there)")
     crop: tuple | None = _f((96, 192), "px", "training crops (h, w) at the training "
                             "resolution; None: whole frames")
     obstacle_share: float = _f(0.0, "", "share of the crops centred on an obstacle pixel "
@@ -433,10 +434,20 @@ class TrainParams(Params):
                                "rebalancing, as in the paper)")
     weighting: str = _f("log", "", "class weights: log (1 / ln(1.02 + p), the authors' "
                         "code) or none", choices=("log", "none"))
-    select: str = _f("idr_iou", "", "validation criterion of the kept iterate: idr_iou "
-                     "(IDR and obstacle IoU: an all-obstacle or all-road prediction cannot "
-                     "win), f1 (IDR and 1 - iFDR: gameable) or idr (gameable)",
-                     choices=("idr_iou", "f1", "idr"))
+    select: str = _f("operating_point", "", "validation criterion of the kept iterate: "
+                     "operating_point (IDR at the validation-calibrated operating point, "
+                     "full resolution, within the false-component budget: scored as test "
+                     "is), idr_iou (arg-max at network resolution: IDR and obstacle IoU), "
+                     "f1 (IDR and 1 - iFDR: gameable) or idr (gameable)",
+                     choices=("operating_point", "idr_iou", "f1", "idr"))
+    budget: float = _f(1.0, "false components / frame", "false obstacle components per "
+                       "validation frame allowed at the operating point (see "
+                       "evaluation.operating)")
+    ema: float = _f(0.0, "", "decay of an exponential moving average of the weights, "
+                    "which is validated and kept instead of the raw ones (0: off)")
+    warmup: int = _f(0, "iterations", "linear learning-rate warm-up before the schedule")
+    map_dropout: float = _f(0.0, "", "share of the training crops whose confidence map is "
+                            "zeroed (modality dropout; 4-channel inputs only)")
     widths: tuple = _f((16, 32, 48, 64), "channels", "encoder widths of the network "
                        "(24 frames/s at 320x180 on 2 cores; (16, 32, 64, 96) ran at 19)")
     paired_init: bool = _f(True, "", "a 4-channel network starts as the 3-channel one of the "
@@ -457,9 +468,19 @@ class TrainParams(Params):
             if len(c) != 2 or min(c) < 8:
                 raise ValueError(f"train.crop: expected (h, w) of at least 8x8 px or None, "
                                  f"got {self.crop!r}")
-        if not 0 <= self.obstacle_share <= 1:
-            raise ValueError(f"train.obstacle_share: expected a share in [0, 1], got "
-                             f"{self.obstacle_share!r}")
+        for name in ("obstacle_share", "map_dropout"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"train.{name}: expected a share in [0, 1], got "
+                                 f"{getattr(self, name)!r}")
+        if not 0 <= self.ema < 1:
+            raise ValueError(f"train.ema: expected a decay in [0, 1), got {self.ema!r}")
+        if self.budget <= 0:
+            raise ValueError(f"train.budget: expected a positive number of false components "
+                             f"per frame, got {self.budget!r}")
+        if isinstance(self.warmup, bool) or not isinstance(self.warmup, int) or \
+                self.warmup < 0:
+            raise ValueError(f"train.warmup: expected a non-negative number of iterations, "
+                             f"got {self.warmup!r}")
 
 
 @dataclass(frozen=True)

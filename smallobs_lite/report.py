@@ -84,12 +84,11 @@ def segmentation_image(image: np.ndarray, classes: np.ndarray) -> np.ndarray:
 
 def _segment(frame, calib, checkpoint: Path, history_frames):
     """The network's (H, W) classes for this frame, with the input kind it was trained on."""
-    import cv2
-
+    from .evaluation.operating import classes_of
     from .segmenter.inputs import _network_input
     from .segmenter.model import load_checkpoint
-    from .segmenter.runs import checkpoint_threads, inputs_of
-    from .segmenter.train import predict
+    from .segmenter.runs import checkpoint_threads, inputs_of, operating_point
+    from .segmenter.train import predict_logits
 
     model, cfg = load_checkpoint(checkpoint)
     kw = inputs_of(cfg, str(checkpoint))
@@ -111,9 +110,10 @@ def _segment(frame, calib, checkpoint: Path, history_frames):
             pipe(past)
         cm = pipe(frame)
     x = _network_input(frame.image, cm, kw["factor"])
-    pred = predict(model, x[None], threads=checkpoint_threads(cfg))[0]
-    H, W = frame.image.shape[:2]
-    return cv2.resize(pred, (W, H), interpolation=cv2.INTER_NEAREST), kind, cfg
+    logits = predict_logits(model, x[None], threads=checkpoint_threads(cfg))[0]
+    # At the operating point the run was selected at (chosen on its validation split).
+    return classes_of(logits, frame.image.shape[:2], operating_point(cfg, str(checkpoint))), \
+        kind, cfg
 
 
 def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None, *,
@@ -154,6 +154,7 @@ def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None
         classes, kind, cfg = _segment(frame, calib, Path(checkpoint), history_frames)
         images["segmentation.png"] = segmentation_image(frame.image, classes)
         record["segmentation"] = {"checkpoint": str(checkpoint), "input": kind,
+                                  "operating_point": cfg.get("operating_point"),
                                   "pixels": {n: int((classes == i).sum()) for i, n in
                                              enumerate(("off-road", "road", "obstacle"))},
                                   "params": cfg.get("method")}

@@ -27,17 +27,20 @@ def test_selection_score_needs_both_detections_and_few_false_ones():
     assert selection_score({"idr": 1.0, "ifdr": 1.0}, "f1") == 0.0  # paints everything
     assert selection_score({"idr": 1.0, "ifdr": 1.0}, "idr") == 1.0
     assert selection_score({"idr": 0.5, "ifdr": 0.5}, "f1") == pytest.approx(0.5)
-    assert selection_score({"idr": 0.5, "iou": {"obstacle": 0.5}}) == pytest.approx(0.5)
+    assert selection_score({"idr": 0.5, "iou": {"obstacle": 0.5}}, "idr_iou") == \
+        pytest.approx(0.5)
+    assert selection_score({"idr": 0.5, "iou": {"obstacle": 0.1}}) == 0.5  # at the point
     assert selection_score({"idr": float("nan"), "ifdr": 0.0}) == 0.0
     with pytest.raises(ValueError, match="select"):
         selection_score({}, "miou")
 
 
 def test_an_all_obstacle_or_all_road_predictor_loses_selection():
-    """On the sample validation labels: painting every pixel obstacle scores IDR 1 and
-    iFDR 0 (one blob is one "true" component), so it wins "f1" and "idr"; the default
-    criterion ranks a plausible prediction (the obstacles half found, a few false pixels)
-    above both trivial ones."""
+    """On the sample validation labels, at the arg-max: painting every pixel obstacle
+    scores IDR 1 and iFDR 0 (one blob is one "true" component), so it wins "f1" and
+    "idr"; "idr_iou" ranks a plausible prediction (the obstacles half found, a few false
+    pixels) above both trivial ones. (The default criterion, at the operating point, is
+    tested with the same predictors in test_operating_point.py.)"""
     from scipy.ndimage import binary_erosion
 
     from smallobs_lite.data.labels import to_three_classes
@@ -64,10 +67,10 @@ def test_an_all_obstacle_or_all_road_predictor_loses_selection():
         scores[name] = m.result()
     assert scores["all obstacle"]["idr"] == 1.0 and scores["all obstacle"]["ifdr"] == 0.0
     assert selection_score(scores["all obstacle"], "f1") == 1.0  # gameable, as documented
-    best = max(scores, key=lambda n: selection_score(scores[n]))
-    assert best == "plausible", {n: selection_score(r) for n, r in scores.items()}
-    assert selection_score(scores["all road"]) == 0.0
-    assert selection_score(scores["all obstacle"]) < 0.05
+    best = max(scores, key=lambda n: selection_score(scores[n], "idr_iou"))
+    assert best == "plausible", {n: selection_score(r, "idr_iou") for n, r in scores.items()}
+    assert selection_score(scores["all road"], "idr_iou") == 0.0
+    assert selection_score(scores["all obstacle"], "idr_iou") < 0.05
 
 
 def test_crop_sampler_centres_the_asked_share_of_crops_on_obstacles():
@@ -156,9 +159,22 @@ def test_reduced_ablation_end_to_end(tmp_path):
     assert lo <= est <= hi
     d = row_interval(on_disk, "rgb+cm", minus="rgb+cm")
     assert d == (0.0, 0.0, 0.0)  # a row minus itself: exactly nothing, every resample
+    # Every run is scored at the operating point its validation chose, and keeps its curve
+    for r in on_disk["results"].values():
+        run = r["runs"][0]
+        pt = run["operating_point"]
+        assert 0 < pt["threshold"] < 1 and pt["min_pixels"] >= 1
+        assert run["curve"] and all(set(c) == {"threshold", "false_per_frame", "idr"}
+                                    for c in run["curve"])
+        assert {"idr_beyond", "idr_camouflaged", "argmax", "detected_at"} <= set(run)
+        assert len(run["idr_by_band"]) == 8  # 0-80 m
+    assert all("in_range" in i and "camouflaged" in i for i in inst)
     md = (tmp_path / "ablation.md").read_text()
-    assert "## IDR with 95 % intervals over physical obstacles" in md
+    assert "## IDR with 95 % intervals (seeds and physical obstacles)" in md
     assert "| rgb+cm |" in md and "Paired difference to the Image row" in md
+    assert "## The curves: IDR within a false-component budget" in md
+    assert "## Operating points (chosen on validation" in md
+    assert "## The same networks at their arg-max" in md
     assert "## Extrinsics of the rig" in md and "every test frame scored" in md
     for title, rows in TABLES.items():
         assert f"## {title}" in md
@@ -245,3 +261,29 @@ def test_the_committed_record_regenerates_its_tables():
 
     record = json.loads((REPO_ROOT / "results" / "ablation.json").read_text())
     assert format_tables(record) == (REPO_ROOT / "results" / "ablation.md").read_text()
+
+
+def test_operating_points_are_chosen_without_test_labels(tmp_path):
+    """The same run on a copy of the data whose test labels say something else: every
+    operating point and every validation score stays the same (only the test scores
+    move), so no test label chose a threshold, a minimum size or an iterate."""
+    import shutil
+
+    import cv2
+
+    data = tmp_path / "data"
+    shutil.copytree(samples_root(), data)
+    for lab in (data / "test").rglob("labels/*.png"):
+        img = cv2.imread(str(lab), cv2.IMREAD_UNCHANGED)
+        cv2.imwrite(str(lab), np.where(img >= 2, 1, img).astype(np.uint8))  # no obstacle
+    s = AblationSettings(seeds=1, calib_frames=2, max_frames=6, configs=("rgb", "rgb+cm"),
+                         base=TrainParams(iters=4, eval_every=2, batch=2, crop=(48, 64)),
+                         train=TrainParams(iters=4, eval_every=2, batch=2, crop=(48, 64)),
+                         refine=RefineParams(max_iters=40), checkpoints=())
+    a = run_ablation(samples_root(), s, progress=False)
+    b = run_ablation(data, s, progress=False)
+    for c in s.configs:
+        ra, rb = a["results"][c]["runs"][0], b["results"][c]["runs"][0]
+        assert ra["operating_point"] == rb["operating_point"]
+        assert ra["best_iteration"] == rb["best_iteration"]
+    assert a["instances"] and not b["instances"]  # the test labels did change

@@ -110,7 +110,7 @@ def test_train_and_evaluate_cli(tmp_path, capsys):
     assert main(["evaluate", str(run), "--split", "test", "--save-predictions",
                  str(preds)]) == 0
     metrics = json.loads((run / "metrics_test.json").read_text())
-    assert {"idr", "idr_per_frame", "ifdr", "pdr", "miou"} <= set(metrics)
+    assert {"idr", "false_per_frame", "ifdr", "pdr", "miou", "operating_point"} <= set(metrics)
     files = sorted(preds.rglob("*.png"))
     assert len(files) == 24  # 2 test sequences x 12 frames, named like the labels
     p = read_label(files[0])
@@ -201,3 +201,35 @@ def test_ablate_settings_from_the_command_line(tmp_path):
     f.write_text(json.dumps({"train": [1]}))
     with pytest.raises(ValueError, match="--params train: expected an object"):
         settings("--params", str(f))
+
+
+def test_the_checkpoints_operating_point_reaches_evaluate_and_frame(tmp_path):
+    """train records the operating point its validation chose; evaluate and frame classify
+    with exactly that threshold and minimum size (edited here to two extremes)."""
+    import json
+
+    from smallobs_lite.data.paths import sample_sequence
+    from smallobs_lite.segmenter.model import load_checkpoint, save_checkpoint
+
+    run = tmp_path / "run"
+    assert main(["train", "--input", "rgb", "--data", "samples", "--out", str(run),
+                 "--iters", "2", "--batch", "2", "--factor", "8", "--eval-every", "2"]) == 0
+    model, cfg = load_checkpoint(run / "model.pt")
+    assert 0 < cfg["operating_point"]["threshold"] < 1
+    seq = sample_sequence("test", 0)
+    obstacle = {}
+    for name, point in (("never", {"threshold": 0.999, "min_pixels": 10 ** 7}),
+                        ("always", {"threshold": 0.001, "min_pixels": 1})):
+        save_checkpoint(run / "model.pt", model, {**cfg, "operating_point": point})
+        assert main(["evaluate", str(run), "--split", "test"]) == 0
+        metrics = json.loads((run / "metrics_test.json").read_text())
+        assert metrics["operating_point"]["threshold"] == point["threshold"]
+        assert metrics["operating_point"]["min_pixels"] == point["min_pixels"]
+        out = tmp_path / name
+        assert main(["frame", str(seq.path), "--frame", str(seq.indices[3]), "--out",
+                     str(out), "--checkpoint", str(run / "model.pt")]) == 0
+        rec = json.loads((out / "frame.json").read_text())["segmentation"]
+        assert rec["operating_point"] == point
+        obstacle[name] = (metrics["pdr"], rec["pixels"]["obstacle"])
+    assert obstacle["never"] == (0.0, 0)
+    assert obstacle["always"][0] > 0.5 and obstacle["always"][1] > 1000

@@ -31,7 +31,7 @@ def test_inputs_are_label_free_and_shaped():
 
 def test_short_training_run_selects_on_validation():
     train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
-    val = build_set(load_split(samples_root(), "val"), "rgb+cm", factor=8)
+    val = build_set(load_split(samples_root(), "val"), "rgb+cm", factor=8, full_labels=True)
     seen = []
     model, hist = train_segmenter(train, val, iters=30, batch=4, eval_every=10,
                                   widths=(8, 16, 16, 16), device="cpu", crop=(48, 96),
@@ -52,7 +52,7 @@ def test_short_training_run_selects_on_validation():
 
 def test_training_is_deterministic_for_a_seed():
     train = build_set(load_split(samples_root(), "train"), "rgb", factor=8)
-    val = build_set(load_split(samples_root(), "val"), "rgb", factor=8)
+    val = build_set(load_split(samples_root(), "val"), "rgb", factor=8, full_labels=True)
     runs = [train_segmenter(train, val, iters=6, batch=2, eval_every=3, crop=(32, 64),
                             widths=(8, 8, 8, 8), device="cpu", seed=s)[1]["loss"]
             for s in (3, 3, 4)]
@@ -72,7 +72,7 @@ def test_seeds_are_paired_across_inputs():
     x3 = rng.random((4, 3, 32, 48)).astype(np.float32)
     x4 = np.concatenate([x3, np.zeros((4, 1, 32, 48), np.float32)], 1)
     frames = [("s", i) for i in range(4)]
-    kw = dict(iters=4, eval_every=4, batch=2, crop=None, seed=3)
+    kw = dict(iters=4, eval_every=4, batch=2, crop=None, seed=3, select="idr_iou")
     a, _ = train_segmenter(SegmentationSet(x3, y, frames, "rgb"),
                            SegmentationSet(x3, y, frames, "rgb"), **kw)
     b, _ = train_segmenter(SegmentationSet(x4, y, frames, "rgb+cm"),
@@ -97,7 +97,7 @@ def test_a_seed_gives_the_same_network_whatever_torch_threads_the_process_has():
     from smallobs_lite.segmenter.train import predict
 
     train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
-    val = build_set(load_split(samples_root(), "val"), "rgb+cm", factor=8)
+    val = build_set(load_split(samples_root(), "val"), "rgb+cm", factor=8, full_labels=True)
     kw = dict(iters=4, batch=4, eval_every=2, crop=(48, 96), widths=(8, 16, 16, 16),
               device="cpu", seed=5)
     before = torch.get_num_threads()

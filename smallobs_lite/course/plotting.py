@@ -27,6 +27,7 @@ __all__ = [
     "training_curves",
     "prediction_grid",
     "idr_by_band",
+    "froc_curves",
     "ring_histogram",
     "CLASS_COLOURS",
     "OUTLINE_COLOUR",
@@ -300,10 +301,16 @@ def training_curves(history: dict, figsize=(12, 3.6)):
             ys = [get(r) for _, r in val]
             if all(y is not None for y in ys):
                 b.plot(vi, ys, "o-", color=c, label=name)
+        if all("false_per_frame" in r for _, r in val):
+            b.plot(vi, [min(r["false_per_frame"], 5.0) / 5.0 for _, r in val], "s--",
+                   color="C4", ms=3, label="false components / frame ÷ 5")
         best = history.get("best_iteration")
         if best:
-            b.axvline(best, color="k", ls=":", label=f"kept ({best}: best harmonic mean of "
-                      "IDR and obstacle IoU)")
+            why = {"operating_point": "best IDR at its validation operating point",
+                   "idr_iou": "best harmonic mean of IDR and obstacle IoU",
+                   "f1": "best harmonic mean of IDR and 1 - iFDR",
+                   "idr": "best IDR"}.get(history.get("select"), "best score")
+            b.axvline(best, color="k", ls=":", label=f"kept ({best}: {why})")
         b.set_ylim(-0.02, 1.02)
         b.set_ylabel("rate")
         b.set_xlabel("iteration")
@@ -418,6 +425,47 @@ def ablation_intervals(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), figsiz
         b.legend(loc="upper right")
     fig.tight_layout()
     return fig
+
+
+def froc_curves(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), ax=None, figsize=(7, 4.2)):
+    """IDR against false obstacle components per frame (an FROC curve) of each row of an
+    ablation record scored at operating points: one thin line per seed (its threshold
+    swept at its minimum component size), the seeds' IDR within each budget of
+    ``ablation.CURVE_LEVELS`` with its 95 % interval over seeds and obstacles, and each
+    seed's operating point (chosen on validation) as a dot.
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    from ..ablation import CURVE_LEVELS, curve_thresholds, row_interval
+
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=figsize)
+    rows = [r for r in rows if r in record["results"]]
+    for j, row in enumerate(rows):
+        colour = f"C{j}"
+        for run in record["results"][row]["runs"]:
+            c = sorted(run["curve"], key=lambda p: p["false_per_frame"])
+            ax.plot([p["false_per_frame"] for p in c], [p["idr"] for p in c], color=colour,
+                    lw=0.7, alpha=0.45)
+            ax.plot(run["false_per_frame"], run["idr"], "o", color=colour, ms=4, alpha=0.8)
+        pts = []
+        for v in CURVE_LEVELS:
+            th = curve_thresholds(record, row, v)
+            if th is not None:
+                pts.append((v, *row_interval(record, row, threshold=th)))
+        if pts:
+            x, est, lo, hi = (np.array(t) for t in zip(*pts, strict=True))
+            ax.errorbar(x, est, yerr=[est - lo, hi - est], color=colour, lw=2, capsize=4,
+                        marker="s", ms=5, label=f"{row} (IDR within a budget, 95 %)")
+    ax.set_xscale("log")
+    ax.set_xlabel("false obstacle components per frame (test)")
+    ax.set_ylabel("IDR, obstacles within the LiDAR's reach")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3, which="both")
+    ax.set_title("thin: one seed's threshold sweep; dot: its operating point")
+    ax.legend(loc="lower right", fontsize=8)
+    return ax
 
 
 def ring_histogram(points: np.ndarray, ax=None, n_rings: int | None = None):

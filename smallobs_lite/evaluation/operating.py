@@ -34,17 +34,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..data.labels import obstacle_instances, to_three_classes
+from ..params import TrainParams
 
 __all__ = ["OperatingPoint", "FALSE_PER_FRAME", "MIN_PRECISION", "THRESHOLDS", "MIN_SIZES",
-           "obstacle_probability", "classes_at", "FrameSweep", "sweep_frame", "sweep_table",
-           "choose_point", "froc"]
+           "obstacle_probability", "classes_at", "classes_of", "FrameSweep", "PointScore",
+           "sweep_frame", "sweep_table", "choose_point", "froc"]
 
 #: The false-component budget of the operating point: one false obstacle component per
 #: frame on validation. The course's test frames hold about 9 obstacle instances each,
 #: so at IDR 0.8 one false component per frame is an iFDR near 1 / (1 + 7) = 0.12, the
 #: range the paper reports (0.18-0.28); at 10 frames/s it is still ten false alarms a
 #: second for a planner to filter with time, as the paper's temporal propagation does.
-FALSE_PER_FRAME = 1.0
+FALSE_PER_FRAME = TrainParams.budget
 #: Share of a predicted component's pixels that must lie on ground-truth obstacles for it
 #: to be a detection (see the module docstring).
 MIN_PRECISION = 0.05
@@ -111,8 +112,9 @@ def obstacle_probability(logits: np.ndarray, size: tuple[int, int]
 
     Returns
     -------
-    p_obstacle : (H, W) float32 softmax probability of the obstacle class, from the
-        logits upsampled bilinearly; road : (H, W) bool, road more likely than off-road.
+    p_obstacle : (H, W) float32 softmax probability of the obstacle class, upsampled
+        bilinearly from the network's resolution; road : (H, W) bool, road more likely
+        than off-road (their logit difference upsampled bilinearly).
     """
     import cv2
 
@@ -120,18 +122,29 @@ def obstacle_probability(logits: np.ndarray, size: tuple[int, int]
     if z.ndim != 3 or z.shape[0] != 3:
         raise ValueError(f"logits: expected (3, h, w), got {z.shape}")
     H, W = int(size[0]), int(size[1])
-    up = [cv2.resize(c, (W, H), interpolation=cv2.INTER_LINEAR) for c in z]
-    m = np.maximum(np.maximum(up[0], up[1]), up[2])
-    e = [np.exp(c - m) for c in up]
-    p = e[2] / (e[0] + e[1] + e[2])
-    return p.astype(np.float32), up[1] > up[0]
+    e = np.exp(z - z.max(0, keepdims=True))
+    p = (e[2] / e.sum(0)).astype(np.float32)
+    up = cv2.resize(p, (W, H), interpolation=cv2.INTER_LINEAR)
+    road = cv2.resize(z[1] - z[0], (W, H), interpolation=cv2.INTER_LINEAR) > 0
+    return up, road
 
 
 def _components(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """4-connected components: (labels image int32, areas (n,) of components 1..n)."""
+    """4-connected components: (labels image int32, areas (n,) of components 1..n).
+
+    Labelled inside the mask's bounding box only: obstacle masks are sparse, and the
+    labelling of a whole 1280x720 frame costs ten times that of its road band."""
     import cv2
 
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=4)
+    lab = np.zeros(mask.shape, np.int32)
+    rows = np.flatnonzero(mask.any(1))
+    if not len(rows):
+        return lab, np.zeros(0, np.int64)
+    cols = np.flatnonzero(mask.any(0))
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    n, sub, stats, _ = cv2.connectedComponentsWithStats(
+        mask[r0:r1, c0:c1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    lab[r0:r1, c0:c1] = sub
     return lab, stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
 
 
@@ -145,6 +158,20 @@ def classes_at(p_obstacle: np.ndarray, road: np.ndarray, point: OperatingPoint) 
     out = road.astype(np.uint8)
     out[mask] = 2
     return out
+
+
+def classes_of(logits: np.ndarray, size: tuple[int, int],
+               point: OperatingPoint | None) -> np.ndarray:
+    """(H, W) uint8 classes of one frame's (3, h, w) logits at full resolution ``size``:
+    at ``point``, or the arg-max upsampled nearest when there is none (a checkpoint made
+    before operating points)."""
+    import cv2
+
+    if point is None:
+        arg = np.asarray(logits).argmax(0).astype(np.uint8)
+        return cv2.resize(arg, (int(size[1]), int(size[0])), interpolation=cv2.INTER_NEAREST)
+    p, road = obstacle_probability(logits, size)
+    return classes_at(p, road, point)
 
 
 @dataclass
@@ -166,15 +193,32 @@ class FrameSweep:
 def sweep_frame(p_obstacle: np.ndarray, label: np.ndarray,
                 thresholds: tuple = THRESHOLDS) -> FrameSweep:
     """The components of one frame's prediction at each threshold against its label."""
+    import cv2
+
     gt = to_three_classes(label) == 2
     ids, n = obstacle_instances(gt)
     sizes = np.bincount(ids.ravel(), minlength=n + 1)[1:]
+    gy, gx = np.nonzero(gt)
+    g_inst = ids[gy, gx] - 1
+    # Every threshold's mask lies inside the lowest one's: label inside its bounding box.
+    low = p_obstacle >= min(thresholds)
+    rows, cols = np.flatnonzero(low.any(1)), np.flatnonzero(low.any(0))
     area, overlap, pairs = [], [], []
-    g_idx = np.flatnonzero(gt)
-    g_inst = ids.ravel()[g_idx] - 1
+    if len(rows):
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        crop = p_obstacle[r0:r1, c0:c1]
+        inside = (gy >= r0) & (gy < r1) & (gx >= c0) & (gx < c1)
+        gy, gx, g_inst = gy[inside] - r0, gx[inside] - c0, g_inst[inside]
     for t in thresholds:
-        lab, ar = _components(p_obstacle >= t)
-        c_on_gt = lab.ravel()[g_idx]
+        if not len(rows):
+            area.append(np.zeros(0, np.int64))
+            overlap.append(np.zeros(0, np.int64))
+            pairs.append(np.zeros((0, 3), np.int64))
+            continue
+        nc, lab, stats, _ = cv2.connectedComponentsWithStats(
+            (crop >= t).astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+        ar = stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
+        c_on_gt = lab[gy, gx]
         on = c_on_gt > 0
         ov = np.bincount(c_on_gt[on] - 1, minlength=len(ar))
         if on.any():
@@ -205,6 +249,25 @@ def _frame_counts(fs: FrameSweep, ti: int, min_pixels: int, min_precision: float
             int(kept.sum()))
 
 
+def _totals(frames: list[FrameSweep], ti: int, min_pixels: int, min_precision: float,
+            select=None) -> tuple[dict, list[np.ndarray]]:
+    """Detected / counted instances, false components (this module's rule and the
+    paper's) and kept components over ``frames`` at threshold index ``ti``; and each
+    frame's detected flags over all its instances."""
+    tot = {"detected": 0, "instances": 0, "false": 0, "false_paper": 0, "kept": 0}
+    flags = []
+    for i, fs in enumerate(frames):
+        d, f, fp, k = _frame_counts(fs, ti, min_pixels, min_precision)
+        flags.append(d)
+        counted = d if select is None else d[select[i]]
+        tot["detected"] += int(counted.sum())
+        tot["instances"] += len(counted)
+        tot["false"] += f
+        tot["false_paper"] += fp
+        tot["kept"] += k
+    return tot, flags
+
+
 def sweep_table(frames: list[FrameSweep], min_sizes: tuple = MIN_SIZES,
                 min_precision: float = MIN_PRECISION, select=None) -> list[dict]:
     """IDR, false components per frame and iFDR at every (threshold, minimum size).
@@ -217,20 +280,12 @@ def sweep_table(frames: list[FrameSweep], min_sizes: tuple = MIN_SIZES,
     rows = []
     for ti, t in enumerate(frames[0].thresholds):
         for m in min_sizes:
-            det = n = false = false_paper = kept = 0
-            for i, fs in enumerate(frames):
-                d, f, fp, k = _frame_counts(fs, ti, m, min_precision)
-                if select is not None:
-                    d = d[select[i]]
-                det += int(d.sum())
-                n += len(d)
-                false += f
-                false_paper += fp
-                kept += k
+            tot, _ = _totals(frames, ti, m, min_precision, select)
+            n = tot["instances"]
             rows.append({"threshold": float(t), "min_pixels": int(m),
-                         "idr": det / n if n else float("nan"), "instances": n,
-                         "false_per_frame": false / len(frames),
-                         "ifdr": false_paper / kept if kept else 0.0})
+                         "idr": tot["detected"] / n if n else float("nan"), "instances": n,
+                         "false_per_frame": tot["false"] / len(frames),
+                         "ifdr": tot["false_paper"] / tot["kept"] if tot["kept"] else 0.0})
     return rows
 
 
@@ -256,3 +311,118 @@ def froc(rows: list[dict], min_pixels: int) -> list[tuple[float, float, float]]:
     pts = [(r["false_per_frame"], r["idr"], r["threshold"]) for r in rows
            if r["min_pixels"] == min_pixels]
     return sorted(pts, key=lambda p: -p[2])
+
+
+class PointScore:
+    """Score frames at an operating point, as the test split and the validation split are.
+
+    Add frames with :meth:`add` (the network's logits and the full-resolution label);
+    :meth:`result` gives the paper's metrics at the point (IDR by the credit rule of the
+    module docstring, false components per frame, the paper's iFDR, PDR, mIoU) and the
+    detector's curve, all over the instances ``keep`` selects (default all).
+
+    Parameters
+    ----------
+    point : the :class:`OperatingPoint` (None: score the sweep only, e.g. to choose one).
+    thresholds : the sweep's thresholds (the point's is added when missing).
+    """
+
+    def __init__(self, point: OperatingPoint | None = None, thresholds: tuple = THRESHOLDS,
+                 min_precision: float = MIN_PRECISION):
+        ts = set(thresholds) | ({point.threshold} if point is not None else set())
+        self.thresholds = tuple(sorted(ts))
+        self.point = point
+        self.min_precision = min_precision
+        self.sweeps: list[FrameSweep] = []
+        self.meta: list[list[dict]] = []
+        self.confusion = np.zeros((3, 3), np.int64)
+        self.gt_pixels = 0
+        self.tp_pixels = 0
+
+    def add(self, logits: np.ndarray, label: np.ndarray, instances: list[dict] | None = None
+            ) -> np.ndarray | None:
+        """One frame: (3, h, w) logits, its (H, W) label, and optionally one dict per
+        ground-truth instance (scipy's component order) of what is known about it
+        (``distance``, ``covered``, ``key``, ``camouflaged``). Returns the (H, W) classes
+        at the point (None without a point)."""
+        lab = to_three_classes(label)
+        p, road = obstacle_probability(logits, lab.shape)
+        fs = sweep_frame(p, lab, self.thresholds)
+        if instances is not None and len(instances) != len(fs.sizes):
+            raise ValueError(f"instances: {len(instances)} entries for {len(fs.sizes)} "
+                             "ground-truth instances")
+        self.sweeps.append(fs)
+        self.meta.append(instances if instances is not None else [{} for _ in fs.sizes])
+        if self.point is None:
+            return None
+        return self._classes(p, road, lab)
+
+    def _classes(self, p, road, lab) -> np.ndarray:
+        classes = classes_at(p, road, self.point)
+        self.confusion += np.bincount(lab.ravel().astype(np.int64) * 3 + classes.ravel(),
+                                      minlength=9).reshape(3, 3)
+        self.gt_pixels += int((lab == 2).sum())
+        self.tp_pixels += int(((lab == 2) & (classes == 2)).sum())
+        return classes
+
+    def at_point(self, point: OperatingPoint, frames) -> PointScore:
+        """A scorer at ``point`` that reuses this one's sweeps (``point.threshold`` must be
+        one of its thresholds): ``frames`` yields the same (logits, label) pairs again,
+        for the pixel counts of the classes."""
+        if point.threshold not in self.thresholds:
+            raise ValueError(f"at_point: threshold {point.threshold} is not swept")
+        out = PointScore(point, self.thresholds, self.min_precision)
+        out.sweeps, out.meta = self.sweeps, self.meta
+        n = 0
+        for logits, label in frames:
+            lab = to_three_classes(label)
+            p, road = obstacle_probability(logits, lab.shape)
+            out._classes(p, road, lab)
+            n += 1
+        if n != len(self.sweeps):
+            raise ValueError(f"at_point: {n} frames for {len(self.sweeps)} swept")
+        return out
+
+    def _select(self, keep) -> list[np.ndarray]:
+        return [np.array([bool(keep(m)) for m in meta], bool) for meta in self.meta]
+
+    def table(self, keep=None, min_sizes: tuple = MIN_SIZES) -> list[dict]:
+        """:func:`sweep_table` of the frames added, over the instances ``keep(meta)``."""
+        return sweep_table(self.sweeps, min_sizes, self.min_precision,
+                           None if keep is None else self._select(keep))
+
+    def choose(self, budget: float = FALSE_PER_FRAME, keep=None) -> OperatingPoint:
+        """The operating point these frames (validation) call for."""
+        return choose_point(self.table(keep), budget)
+
+    def result(self, keep=None) -> dict:
+        """Metrics at the point over the instances ``keep`` selects, with one record per
+        instance (its meta and ``detected``) and the curve at the point's minimum size."""
+        if self.point is None:
+            raise ValueError("PointScore.result: no operating point (use choose)")
+        ti = self.thresholds.index(self.point.threshold)
+        sel = None if keep is None else self._select(keep)
+        tot, flags = _totals(self.sweeps, ti, self.point.min_pixels, self.min_precision, sel)
+        records = [{**m, "frame": i, "detected": bool(flags[i][j]),
+                    "counted": bool(sel is None or sel[i][j])}
+                   for i, meta in enumerate(self.meta) for j, m in enumerate(meta)]
+        det, n = tot["detected"], tot["instances"]
+        conf = self.confusion.astype(np.float64)
+        inter = np.diag(conf)
+        union = conf.sum(0) + conf.sum(1) - inter
+        iou = np.where(union > 0, inter / np.maximum(union, 1), np.nan)
+        rows = sweep_table(self.sweeps, (self.point.min_pixels,), self.min_precision, sel)
+        nan = float("nan")
+        return {
+            "idr": det / n if n else nan, "instances": n, "detected": det,
+            "false_per_frame": tot["false"] / len(self.sweeps) if self.sweeps else nan,
+            "ifdr": tot["false_paper"] / tot["kept"] if tot["kept"] else 0.0,
+            "pdr": self.tp_pixels / self.gt_pixels if self.gt_pixels else nan,
+            "iou": {"off-road": float(iou[0]), "road": float(iou[1]),
+                    "obstacle": float(iou[2])},
+            "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else nan,
+            "frames": len(self.sweeps), "operating_point": self.point.to_dict(),
+            "curve": [{"threshold": r["threshold"], "false_per_frame": r["false_per_frame"],
+                       "idr": r["idr"]} for r in rows],
+            "records": records,
+        }

@@ -26,7 +26,8 @@ import numpy as np
 
 from ..data.labels import obstacle_instances, to_three_classes
 
-__all__ = ["frame_counts", "SegmentationMetrics", "bootstrap_idr", "bootstrap_mean"]
+__all__ = ["frame_counts", "SegmentationMetrics", "bootstrap_idr", "bootstrap_mean",
+           "bootstrap_seeds_obstacles"]
 
 
 def frame_counts(pred: np.ndarray, label: np.ndarray, restrict_to_road: bool = False,
@@ -104,6 +105,45 @@ def bootstrap_mean(rows, resamples: int = 2000, seed: int = 0,
     boot = tot[pick].sum(1) / np.maximum(n[pick].sum(1), 1)
     a = (1 - level) / 2
     return (float(tot.sum() / n.sum()), float(np.quantile(boot, a)),
+            float(np.quantile(boot, 1 - a)))
+
+
+def bootstrap_seeds_obstacles(detected, keys, minus=None, resamples: int = 2000,
+                              seed: int = 0, level: float = 0.95
+                              ) -> tuple[float, float, float]:
+    """IDR over seeds and its hierarchical bootstrap interval: (estimate, low, high).
+
+    ``detected`` : (S, I) 0/1, instance-frame i detected by the network of seed s;
+    ``keys`` : (I,) the physical obstacle of each instance-frame; ``minus`` : an (S, I)
+    array of another row, for the paired difference (the same seeds and obstacles
+    resampled for both). Each resample draws S seeds with replacement (the networks are a
+    sample of what the recipe trains, not fixed), then the physical obstacles with
+    replacement (their frames are not independent); the statistic is the mean over the
+    drawn seeds of the IDR over the drawn obstacles. NaN for no instance.
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    nan = float("nan")
+    d = np.asarray(detected, dtype=np.float64)
+    if minus is not None:
+        d = d - np.asarray(minus, dtype=np.float64)
+    if d.ndim != 2 or d.shape[1] != len(keys):
+        raise ValueError(f"detected: expected (seeds, {len(keys)}), got {d.shape}")
+    if d.shape[1] == 0 or d.shape[0] == 0:
+        return nan, nan, nan
+    uniq = sorted({tuple(k) if isinstance(k, list) else k for k in keys}, key=repr)
+    index = {k: i for i, k in enumerate(uniq)}
+    col = np.array([index[tuple(k) if isinstance(k, list) else k] for k in keys])
+    tot = np.zeros((d.shape[0], len(uniq)))
+    np.add.at(tot, (slice(None), col), d)
+    n = np.bincount(col, minlength=len(uniq)).astype(np.float64)
+    rng = np.random.default_rng(seed)
+    pick_o = rng.integers(0, len(uniq), (resamples, len(uniq)))
+    pick_s = rng.integers(0, d.shape[0], (resamples, d.shape[0]))
+    per_seed = tot[:, pick_o].sum(-1) / n[pick_o].sum(-1)  # (S, R)
+    boot = per_seed[pick_s, np.arange(resamples)[:, None]].mean(1)
+    a = (1 - level) / 2
+    return (float(tot.sum(1).mean() / n.sum()), float(np.quantile(boot, a)),
             float(np.quantile(boot, 1 - a)))
 
 

@@ -42,6 +42,14 @@ class SegmentationSet:
     frames: list
     input: str
     params: MethodParams | None = None  # what built the maps (None for rgb)
+    #: (H, W) uint8 3-class labels at full resolution, one per frame (``build_set(...,
+    #: full_labels=True)``): the validation split is scored at the operating point as
+    #: the test split is, against these.
+    labels: list | None = None
+    #: Per frame, (n,) bool over the label's obstacle instances (4-connected components,
+    #: in scipy's order): those that count in IDR (e.g. within the LiDAR's range); None:
+    #: all of them.
+    instance_select: list | None = None
 
     def __len__(self) -> int:
         return int(self.x.shape[0])
@@ -61,7 +69,8 @@ def _network_input(image: np.ndarray, cm: np.ndarray | None, factor: int) -> np.
 
 def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = None, *,
               factor: int = TrainParams.factor, extrinsics=None, detector=None,
-              temporal: str = "aggregation", progress: bool = False) -> SegmentationSet:
+              temporal: str = "aggregation", progress: bool = False,
+              full_labels: bool = False) -> SegmentationSet:
     """Build the inputs of every labelled frame of ``sequences`` (frames in order).
 
     Parameters
@@ -77,6 +86,8 @@ def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = No
         calibration and the geometric detector).
     temporal : with "rgb+cm+tp", "aggregation" (the paper's template matching) or
         "forward" (forward projection of past detections by odometry, Table 5's baseline).
+    full_labels : also keep each frame's full-resolution 3-class label (``labels``), for
+        a validation split scored at the operating point (about 0.9 MB a frame).
     """
     from ..data import Sequence, load_sequence
     from ..pipeline import Pipeline
@@ -90,7 +101,7 @@ def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = No
         raise ValueError(f"temporal: expected 'aggregation' or 'forward', got {temporal!r}")
     prm = params if params is not None else MethodParams()
     kind = {"rgb+cm": "current", "rgb+cm+tp": temporal}.get(input)
-    xs, ys, frames = [], [], []
+    xs, ys, frames, full = [], [], [], []
     it = [(s, k) for s in seqs for k in s.indices]
     if progress:
         from tqdm.auto import tqdm
@@ -106,12 +117,14 @@ def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = No
         # An obstacle pixel anywhere in a block marks the block as obstacle (max-pooling the
         # class ids 0 < 1 < 2): small obstacles do not vanish at low resolution.
         ys.append(downscale_max(lab, factor).astype(np.int64))
+        if full_labels:
+            full.append(lab)
         xs.append(_network_input(fr.image, cm, factor))
         frames.append((seq.name, int(k)))
     if not xs:
         raise ValueError("build_set: no labelled frame in the given sequences")
     return SegmentationSet(x=np.stack(xs), y=np.stack(ys), frames=frames, input=input,
-                           params=prm if kind else None)
+                           params=prm if kind else None, labels=full if full_labels else None)
 
 
 def frame_input(frame, calib, input: str = "rgb+cm", params: MethodParams | None = None, *,

@@ -18,7 +18,7 @@ from ..params import MethodParams, TrainParams
 from .inputs import SegmentationSet, build_set
 
 __all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs", "reference_checkpoint",
-           "calibration_frames", "checkpoint_threads"]
+           "calibration_frames", "checkpoint_threads", "operating_point"]
 
 #: Extrinsics choices of a run: each sequence's calib.json ``T_cam_lidar``, its
 #: ``T_cam_lidar_coarse``, or "refined": one ``T_cam_lidar`` per sequence stored in the
@@ -51,7 +51,21 @@ def run_config(train: SegmentationSet, params: TrainParams, history: dict | None
                                       for name, T in refined.items()}
     if history is not None:
         cfg.update(select=history["select"], best_iteration=history["best_iteration"])
+        if history.get("operating_point") is not None:
+            cfg["operating_point"] = dict(history["operating_point"])
     return cfg
+
+
+def operating_point(cfg: dict, source: str = "checkpoint"):
+    """The :class:`~smallobs_lite.evaluation.operating.OperatingPoint` a run was
+    selected at (chosen on its validation split), or None for a run that records none
+    (selected at the arg-max): its classes are then the arg-max of the logits.
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    from ..evaluation.operating import OperatingPoint
+
+    return OperatingPoint.from_dict(cfg.get("operating_point"), f"{source}: operating_point")
 
 
 def checkpoint_threads(cfg: dict, source: str = "checkpoint") -> int:

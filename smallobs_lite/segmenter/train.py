@@ -16,17 +16,22 @@ from ..params import TrainParams, resolve
 from .inputs import SegmentationSet
 from .model import CompactSegmenter, class_weights, train_step, widen_first_conv
 
-__all__ = ["predict", "evaluate_set", "score_full_resolution", "selection_score", "SELECTION",
-           "train_segmenter", "CropSampler"]
+__all__ = ["predict", "predict_logits", "evaluate_set", "validate_at_point",
+           "score_full_resolution", "selection_score", "SELECTION", "train_segmenter",
+           "CropSampler"]
 
 
-SELECTION = ("idr_iou", "f1", "idr")
+SELECTION = TrainParams.__dataclass_fields__["select"].metadata["choices"]
 
 
 def selection_score(metrics: dict, criterion: str = TrainParams.select) -> float:
     """The validation score that picks the kept iterate (NaN counts as 0).
 
-    * ``"idr_iou"`` (default): the harmonic mean of IDR and the obstacle class's IoU. IDR
+    * ``"operating_point"`` (default): the validation IDR at the operating point chosen
+      on the same validation frames (:func:`validate_at_point`, full resolution, within
+      the false-component budget), as the test split is scored: ``metrics["idr"]`` there.
+    * ``"idr_iou"``: the harmonic mean of IDR and the obstacle class's IoU at the arg-max
+      (network resolution). IDR
       is the paper's headline; the IoU falls when obstacle is painted where there is none,
       so neither an all-obstacle prediction (IDR 1, IoU ~0.001) nor an all-road one (0, 0)
       can win.
@@ -44,7 +49,7 @@ def selection_score(metrics: dict, criterion: str = TrainParams.select) -> float
     if criterion not in SELECTION:
         raise ValueError(f"select: expected one of {SELECTION}, got {criterion!r}")
     idr = num(metrics.get("idr"))
-    if criterion == "idr":
+    if criterion in ("idr", "operating_point"):
         return idr
     other = num((metrics.get("iou") or {}).get("obstacle")) if criterion == "idr_iou" else \
         1.0 - num(metrics.get("ifdr", 0.0))
@@ -118,6 +123,55 @@ def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
     return np.concatenate(out) if out else np.zeros((0,) + x.shape[2:], np.uint8)
 
 
+def predict_logits(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
+                   threads: int | None = None) -> np.ndarray:
+    """The network's (N, 3, h, w) float32 logits for inputs (N, C, h, w); ``batch`` and
+    ``threads`` as in :func:`predict`. The operating point decides classes from them at
+    full resolution (:mod:`smallobs_lite.evaluation.operating`)."""
+    from ..optional import torch_threads
+
+    model.eval()
+    out = []
+    with torch.no_grad(), torch_threads(threads):
+        for i in range(0, len(x), batch):
+            out.append(model(torch.from_numpy(x[i:i + batch]).to(device)).float().cpu().numpy())
+    return np.concatenate(out) if out else np.zeros((0, 3) + x.shape[2:], np.float32)
+
+
+def validate_at_point(model, data: SegmentationSet, device: str = "cpu",
+                      threads: int | None = None, budget: float = TrainParams.budget,
+                      logits: np.ndarray | None = None) -> dict:
+    """Choose the operating point on a (validation) set and score the set there.
+
+    The set needs its full-resolution labels (``build_set(..., full_labels=True)``); the
+    instances its ``instance_select`` marks are those that count. Returns the metrics of
+    :meth:`~smallobs_lite.evaluation.operating.PointScore.result` (without the per-instance
+    records) with the point under ``"operating_point"``.
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    from ..evaluation.operating import PointScore
+
+    if data.labels is None:
+        raise ValueError("validate_at_point: the set has no full-resolution labels (build "
+                         "it with build_set(..., full_labels=True))")
+    z = predict_logits(model, data.x, device=device, threads=threads) if logits is None \
+        else logits
+    sel = data.instance_select
+    keep = None
+    sweep = PointScore()
+    for i, (lg, lab) in enumerate(zip(z, data.labels, strict=True)):
+        meta = None if sel is None else [{"counted": bool(v)} for v in sel[i]]
+        sweep.add(lg, lab, meta)
+    if sel is not None:
+        def keep(m):
+            return m["counted"]
+    point = sweep.choose(budget, keep)
+    out = sweep.at_point(point, zip(z, data.labels, strict=True)).result(keep)
+    out.pop("records")
+    return out
+
+
 def evaluate_set(model, data: SegmentationSet, device: str = "cpu",
                  threads: int | None = None) -> dict:
     """The paper's metrics of ``model`` on a set (at the set's resolution); ``threads`` as
@@ -175,18 +229,23 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
     params : :class:`~smallobs_lite.params.TrainParams` — ``iters``, ``batch``, ``lr``
         (Adam steps, crops per step, learning rate), ``crop`` (training crops,
         :class:`CropSampler`, or None for whole frames), ``select`` (the validation
-        criterion, "f1" or "idr"), ``obstacle_share``, ``weighting`` ("log": the authors'
-        1 / ln(1.02 + p) class weights, or "none"), ``schedule`` ("cosine", from ``lr``
-        down to 0 at ``iters``, so short runs end on a settled network; or "constant"),
-        ``eval_every``, ``widths``, ``threads`` (torch's CPU threads: a fixed count, so
-        that a seed gives the same network on every machine); ``**overrides`` change fields
+        criterion, :data:`SELECTION`; the default scores each iterate at the operating
+        point chosen on validation within ``budget`` false components per frame, which
+        needs ``val`` built with ``full_labels=True``), ``obstacle_share``, ``weighting``
+        ("log": the authors' 1 / ln(1.02 + p) class weights, or "none"), ``schedule``
+        ("cosine", from ``lr`` down to 0 at ``iters``, so short runs end on a settled
+        network; or "constant"), ``warmup``, ``ema`` (validate and keep an average of the
+        weights), ``map_dropout`` (crops trained without the map), ``eval_every``,
+        ``widths``, ``threads`` (torch's CPU threads: a fixed count, so that a seed gives
+        the same network on every machine); ``**overrides`` change fields
         (``train_segmenter(tr, va, iters=30)``).
     seed : torch and crop-sampler seed; device : "cpu", "cuda" or None (auto).
     init_model : start from this network (copied) instead of a new one.
     on_eval : optional ``f(iteration, model, val_metrics)`` called at each validation.
 
     Returns (model, history) where history has "loss" per iteration, "val" entries
-    ``(iteration, metrics dict)``, "best_iteration" and "params". Deterministic for a seed
+    ``(iteration, metrics dict)``, "best_iteration", "operating_point" (the kept
+    iterate's, as a dict; None with the arg-max criteria) and "params". Deterministic for a seed
     on the CPU, for any number of cores and any load (``threads`` is fixed).
     """
     from ..optional import torch_threads
@@ -220,8 +279,14 @@ def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_ev
     w = class_weights(np.bincount(train.y.ravel(), minlength=3)).to(device) \
         if p.weighting == "log" else None
     sampler = CropSampler(train.y, crop, seed=seed, obstacle_share=p.obstacle_share)
+    if p.select == "operating_point" and val.labels is None:
+        raise ValueError("train_segmenter: select='operating_point' scores the validation "
+                         "split at full resolution: build it with build_set(..., "
+                         "full_labels=True)")
+    drop_rng = np.random.default_rng([seed, 7])  # the map dropout's own stream
+    ema = copy.deepcopy(model) if p.ema > 0 else None
     history = {"loss": [], "val": [], "seconds": 0.0}
-    best = (-1.0, None, 0)
+    best = (-1.0, None, 0, None)
     t0 = time.perf_counter()
     it = range(1, iters + 1)
     bar = None
@@ -231,26 +296,52 @@ def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_ev
         bar = tqdm(it, desc=f"train {train.input}", unit="it")
         it = bar
     for i in it:
-        if p.schedule == "cosine":
-            for g in opt.param_groups:
-                g["lr"] = 0.5 * lr * (1.0 + np.cos(np.pi * (i - 1) / iters))
+        rate = 0.5 * lr * (1.0 + np.cos(np.pi * (i - 1) / iters)) if p.schedule == "cosine" \
+            else lr
+        if i <= p.warmup:
+            rate *= i / p.warmup
+        for g in opt.param_groups:
+            g["lr"] = rate
         xb, yb = sampler.take(train.x, train.y, batch)
+        if p.map_dropout and xb.shape[1] == 4:
+            # Modality dropout: some crops train without the map, so that the image path
+            # keeps working where the map is empty.
+            drop = torch.from_numpy(drop_rng.random(len(xb)) < p.map_dropout)
+            xb[drop, 3] = 0.0
         loss = train_step(model, opt, xb.to(device), yb.to(device), w, generator=gen)
+        if ema is not None:
+            _ema_update(ema, model, p.ema)
         history["loss"].append(loss)
         if i % p.eval_every == 0 or i == iters:
-            r = evaluate_set(model, val, device, threads=p.threads)
+            net = ema if ema is not None else model
+            if p.select == "operating_point":
+                r = validate_at_point(net, val, device, threads=p.threads, budget=p.budget)
+            else:
+                r = evaluate_set(net, val, device, threads=p.threads)
             history["val"].append((i, r))
             if on_eval is not None:
-                on_eval(i, model, r)
+                on_eval(i, net, r)
             score = selection_score(r, p.select)
             if score > best[0]:
-                best = (score, copy.deepcopy(model.state_dict()), i)
+                best = (score, copy.deepcopy(net.state_dict()), i, r.get("operating_point"))
             if bar is not None:
                 bar.set_postfix(loss=f"{loss:.3f}", val_idr=f"{r['idr']:.2f}",
                                 val_ifdr=f"{r['ifdr']:.2f}")
     model.load_state_dict(best[1])
     history["best_iteration"] = best[2]
+    history["operating_point"] = best[3]
     history["select"] = p.select
     history["params"] = p.to_dict()
     history["seconds"] = time.perf_counter() - t0
     return model.cpu(), history
+
+
+def _ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
+    """ema <- decay * ema + (1 - decay) * model, for every float weight and statistic."""
+    with torch.no_grad():
+        for a, b in zip(ema.state_dict().values(), model.state_dict().values(),
+                        strict=True):
+            if a.dtype.is_floating_point:
+                a.mul_(decay).add_(b, alpha=1.0 - decay)
+            else:
+                a.copy_(b)

@@ -40,7 +40,7 @@ def main() -> int:
     splits = {sp: [load_sequence(p) for p in load_split(root, sp)] for sp in ("train", "val")}
     refined = refine_split_extrinsics([q for v in splits.values() for q in v], s.calib_frames,
                                       s.refine, s.method.lidar)
-    sets = {sp: _build(CONFIGS[args.input], seqs, s, refined, {})
+    sets = {sp: _build(CONFIGS[args.input], seqs, s, refined, {}, validation=sp == "val")
             for sp, seqs in splits.items()}
     print(f"{args.input}: {len(sets['train'])} train, {len(sets['val'])} val frames")
     shares = args.obstacle_share or [s.train.obstacle_share] * len(args.weighting)
