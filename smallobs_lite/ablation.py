@@ -114,6 +114,9 @@ class AblationSettings:
     """
 
     seeds: int = 3
+    #: Seeds of Table 1's rows (the course's central comparison), when more than ``seeds``:
+    #: their intervals must hold the seed-to-seed spread. None: ``seeds``.
+    table1_seeds: int | None = None
     #: "pooled": one refinement on the training split (``calib_frames`` frames of each
     #: training sequence, evenly spaced), the paper's protocol; "per-sequence": each
     #: sequence on its own first ``calib_frames`` labelled frames.
@@ -482,14 +485,14 @@ def _score(model, data, truth, threads: int, point) -> dict:
 
     # The test frames are predicted with the training's thread count (as its validation).
     z = predict_logits(model, data.x, threads=threads)
+    scored = [i for i, key in enumerate(data.frames) if key in truth]
     ps = PointScore(point)
+    ps.add_frames(z[scored], [truth[data.frames[i]][0] for i in scored],
+                  [truth[data.frames[i]][1] for i in scored])
     legacy = SegmentationMetrics()
-    for key, lg in zip(data.frames, z, strict=True):
-        if key not in truth:
-            continue
-        label, meta = truth[key]
-        ps.add(lg, label, meta)
-        legacy.add(classes_of(lg, label.shape, None), label)
+    for i in scored:
+        label = truth[data.frames[i]][0]
+        legacy.add(classes_of(z[i], label.shape, None), label)
     res = ps.result(keep=_in_range)
     records = res.pop("records")
     nan = float("nan")
@@ -658,6 +661,8 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         raise ValueError(f"configs: unknown {unknown} (choose from {', '.join(CONFIGS)})")
     if int(s.seeds) < 1:
         raise ValueError(f"--seeds: expected at least 1, got {s.seeds}")
+    if s.table1_seeds is not None and int(s.table1_seeds) < 1:
+        raise ValueError(f"--table1-seeds: expected at least 1, got {s.table1_seeds}")
     if s.calibration not in CALIBRATIONS:
         raise ValueError(f"--calibration: expected one of {CALIBRATIONS}, got "
                          f"{s.calibration!r}")
@@ -740,7 +745,10 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
                 for sp, seqs in splits.items()}
         t_build = time.perf_counter() - t
         runs = []
-        for seed in range(int(s.seeds)):
+        table1 = {c for _, c in TABLES["Table 1 (inputs)"]}
+        n_seeds = max(int(s.seeds), int(s.table1_seeds or 0)) if name in table1 \
+            else int(s.seeds)
+        for seed in range(n_seeds):
             init, base_hist = base_model(seed) if s.base is not None else (None, None)
             if init is not None and sets["train"].x.shape[1] == 4:
                 init = widen_first_conv(init, "zero")
@@ -815,6 +823,8 @@ def _train_settings(s: dict) -> dict:
 
 def _command(s: dict) -> str:
     cmd = f"python -m smallobs_lite ablate --seeds {s['seeds']}"
+    if s.get("table1_seeds"):
+        cmd += f" --table1-seeds {s['table1_seeds']}"
     d = AblationSettings()
     t = _train_settings(s)
     if "base" in s and s["base"] is None:
@@ -928,6 +938,13 @@ def _calibration_line(s: dict) -> str:
             "extrinsics and are never scored")
 
 
+def _seeds_line(s: dict) -> str:
+    t1 = s.get("table1_seeds")
+    if t1 and t1 > s["seeds"]:
+        return f"{t1} seeds for Table 1's rows and {s['seeds']} for the others"
+    return f"{s['seeds']} seed(s)"
+
+
 def _at_point(record: dict) -> bool:
     """True for a record scored at operating points (the others: at the arg-max)."""
     runs = next(iter(record["results"].values()))["runs"]
@@ -935,6 +952,8 @@ def _at_point(record: dict) -> bool:
 
 
 def _point_intro(record: dict) -> str:
+    from .evaluation.operating import MIN_PRECISION
+
     s = record["settings"]
     t = _train_settings(s)
     inst = record.get("instances") or []
@@ -943,9 +962,10 @@ def _point_intro(record: dict) -> str:
     return (f"Every row is scored at its **operating point**, chosen on the validation "
             f"split by the same rule for all: the obstacle threshold (softmax, logits "
             f"upsampled bilinearly to full resolution) and the minimum component size "
-            f"with the highest validation IDR within {t.get('budget', 1.0):g} false "
+            f"with the highest validation IDR within {t.get('budget', 2.0):g} false "
             f"obstacle component(s) per frame; a predicted component counts as a detection "
-            f"when at least 5 % of it lies on obstacles. IDR, false components per frame, "
+            f"when at least {MIN_PRECISION:.0%} of it lies on obstacles. IDR, false "
+            f"components per frame, "
             f"PDR and mIoU are read there; iFDR is the paper's (components touching no "
             f"obstacle). The headline counts the {n_in} test instance-frames within the "
             f"LiDAR's {reach:g} m reach; the {len(inst) - n_in} beyond it have their own "
@@ -1038,7 +1058,7 @@ def format_tables(record: dict) -> str:
     t = _train_settings(s)
     res = record["results"]
     lines = ["# Ablations on the synthetic course data", "",
-             f"Mean ± std over {s['seeds']} seed(s); {record['test_frames_scored']} test frames "
+             f"Mean ± std over {_seeds_line(s)}; {record['test_frames_scored']} test frames "
              f"scored at full resolution ({_calibration_line(s)}). Training: "
              f"{_base_line(s)}{t['iters']} iterations of {t['batch']} crops "
              f"{tuple(t['crop'] or ())} at 1/"

@@ -421,12 +421,31 @@ def _ablate_settings(args: argparse.Namespace):
         d.base, "base")
     # From scratch, every row trains with the package's full recipe (TrainParams).
     train = _train_params(args, TrainParams() if args.from_scratch else d.train)
-    return AblationSettings(seeds=args.seeds, configs=configs, max_frames=args.max_frames,
+    return AblationSettings(seeds=args.seeds, table1_seeds=args.table1_seeds,
+                            configs=configs, max_frames=args.max_frames,
                             calib_frames=args.calib_frames, calibration=args.calibration,
                             base=base, train=train, method=_method_params(args),
                             refine=RefineParams.from_dict(
                                 _load_params_file(args.params).get("refine"),
                                 "--params refine"))
+
+
+def _froc_png(record: dict, out) -> str:
+    """The record's curves as froc.png beside it (ablation.md refers to it)."""
+    import io
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from .course.plotting import froc_curves
+    from .files import atomic_write_bytes
+
+    ax = froc_curves(record)
+    buf = io.BytesIO()
+    ax.figure.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    atomic_write_bytes(Path(out).expanduser().resolve() / "froc.png", buf.getvalue())
+    return "froc.png"
 
 
 def _cmd_ablate(args: argparse.Namespace) -> int:
@@ -437,7 +456,10 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
     from .ablation import format_tables
 
     print(format_tables(rec))
-    print(f"wrote {args.out}/ablation.json and {args.out}/ablation.md")
+    wrote = ["ablation.json", "ablation.md"]
+    if rec["results"] and "operating_point" in next(iter(rec["results"].values()))["runs"][0]:
+        wrote.append(_froc_png(rec, args.out))
+    print(f"wrote {', '.join(f'{args.out}/{w}' for w in wrote)}")
     return 0
 
 
@@ -719,6 +741,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("ablate", help="the analogues of the paper's Tables 1, 4, 5 and 6 "
                         "(train and score each input configuration for several seeds)")
     sp.add_argument("--seeds", type=int, default=ab.seeds)
+    sp.add_argument("--table1-seeds", type=int, default=None, help="more seeds for Table 1's "
+                    "rows (default: --seeds)")
     sp.add_argument("--data", default="course", help="dataset root with train/ val/ test/, "
                     "or 'course' (generated on first use) or 'samples'")
     sp.add_argument("--out", default="results", help="folder for ablation.json and ablation.md")

@@ -440,8 +440,8 @@ class TrainParams(Params):
                      "is), idr_iou (arg-max at network resolution: IDR and obstacle IoU), "
                      "f1 (IDR and 1 - iFDR: gameable) or idr (gameable)",
                      choices=("operating_point", "idr_iou", "f1", "idr"))
-    budget: float = _f(1.0, "false components / frame", "false obstacle components per "
-                       "validation frame allowed at the operating point (see "
+    budget: float = _f(2.0, "false components / frame", "false obstacle components per "
+                       "validation frame allowed at the operating point (argued in "
                        "evaluation.operating)")
     ema: float = _f(0.0, "", "decay of an exponential moving average of the weights, "
                     "which is validated and kept instead of the raw ones (0: off)")

@@ -69,9 +69,9 @@ def test_sweep_counts_detections_and_false_components():
     assert rows[(0.2, 1)]["false_per_frame"] == 2  # the strip counts too
     pt = choose_point(list(rows.values()), budget=0.5)
     assert pt.val_idr == 0.5 and pt.val_false_per_frame == 0
-    # A blob mostly off the obstacle is no detection: 9 px of 400.
+    # A blob mostly off the obstacle is no detection: 9 px of 900 (1 %).
     wide = np.zeros((40, 40), np.float32)
-    wide[:20, :20] = 0.9
+    wide[:30, :30] = 0.9
     r = sweep_table([sweep_frame(wide, lab, (0.5,))], (1,))[0]
     assert r["idr"] == 0 and r["false_per_frame"] == 1
 

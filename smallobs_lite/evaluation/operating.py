@@ -11,8 +11,8 @@ the area far more than with what the inputs add. So every network here is scored
   ``threshold``; predicted obstacle components (4-connected) smaller than
   ``min_pixels`` are dropped; every other pixel takes the more likely of road and
   off-road;
-* a predicted component is a **true detection** when at least ``MIN_PRECISION`` of its
-  pixels lie on ground-truth obstacles, else a **false component**; an instance is
+* a predicted component is a **true detection** when at least ``MIN_PRECISION`` (2 %) of
+  its pixels lie on ground-truth obstacles, else a **false component**; an instance is
   detected when 20 % of its pixels lie in true detections (the paper's rule, with the
   credit of blobs that are mostly elsewhere withdrawn: a blob over the whole road is one
   false component, not a detection of every obstacle on it);
@@ -40,18 +40,23 @@ __all__ = ["OperatingPoint", "FALSE_PER_FRAME", "MIN_PRECISION", "THRESHOLDS", "
            "obstacle_probability", "classes_at", "classes_of", "FrameSweep", "PointScore",
            "sweep_frame", "sweep_table", "choose_point", "froc"]
 
-#: The false-component budget of the operating point: one false obstacle component per
-#: frame on validation. The course's test frames hold about 9 obstacle instances each,
-#: so at IDR 0.8 one false component per frame is an iFDR near 1 / (1 + 7) = 0.12, the
-#: range the paper reports (0.18-0.28); at 10 frames/s it is still ten false alarms a
-#: second for a planner to filter with time, as the paper's temporal propagation does.
+#: The false-component budget of the operating point: two false obstacle components per
+#: validation frame. The paper's networks report iFDR 0.18-0.28 at IDR 0.39-0.60; with
+#: about 9 obstacle instances a frame, as in the course's test split, that is 1-2 false
+#: components a frame. On the course's validation split every network the earlier
+#: protocol trained keeps 2-3 false components a frame up to p = 0.7 (the flat
+#: look-alikes of obstacles that the world paints on the road every 20 m or so are one
+#: source) and loses most of its detections below 1.5: one a frame would compare the
+#: rows in the tail of their curves. The curves (:func:`froc`) give every other budget.
 FALSE_PER_FRAME = TrainParams.budget
 #: Share of a predicted component's pixels that must lie on ground-truth obstacles for it
-#: to be a detection (see the module docstring).
-MIN_PRECISION = 0.05
+#: to be a detection: at most 50 times the obstacle it covers. The paper credits any
+#: overlap, so one blob over the road detects every obstacle on it; 2 % still credits the
+#: coarse blobs a 1/4-resolution network paints around an obstacle of a few pixels.
+MIN_PRECISION = 0.02
 #: The thresholds on p(obstacle) and the minimum component sizes [full-resolution px]
 #: that the operating point is chosen among.
-THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
+THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
 MIN_SIZES = (1, 16, 36, 64, 144)
 
 
@@ -101,14 +106,17 @@ class OperatingPoint:
             raise ValueError(f"{source}: not an operating point ({exc})") from None
 
 
-def obstacle_probability(logits: np.ndarray, size: tuple[int, int]
-                         ) -> tuple[np.ndarray, np.ndarray]:
+def obstacle_probability(logits: np.ndarray, size: tuple[int, int],
+                         interpolation: str = "bilinear") -> tuple[np.ndarray, np.ndarray]:
     """Full-resolution obstacle probability and road mask of one frame's logits.
 
     Parameters
     ----------
     logits : (3, h, w) float32, classes off-road, road, obstacle.
     size : (H, W) of the label [px].
+    interpolation : "bilinear" (the package's rule) or "nearest" (each network pixel a
+        block of full-resolution pixels: a coarse pixel then covers a 3-pixel obstacle
+        whole; for comparison, chapter 07).
 
     Returns
     -------
@@ -121,11 +129,15 @@ def obstacle_probability(logits: np.ndarray, size: tuple[int, int]
     z = np.asarray(logits, dtype=np.float32)
     if z.ndim != 3 or z.shape[0] != 3:
         raise ValueError(f"logits: expected (3, h, w), got {z.shape}")
+    if interpolation not in ("bilinear", "nearest"):
+        raise ValueError(f"interpolation: expected 'bilinear' or 'nearest', got "
+                         f"{interpolation!r}")
+    flag = cv2.INTER_LINEAR if interpolation == "bilinear" else cv2.INTER_NEAREST
     H, W = int(size[0]), int(size[1])
     e = np.exp(z - z.max(0, keepdims=True))
     p = (e[2] / e.sum(0)).astype(np.float32)
-    up = cv2.resize(p, (W, H), interpolation=cv2.INTER_LINEAR)
-    road = cv2.resize(z[1] - z[0], (W, H), interpolation=cv2.INTER_LINEAR) > 0
+    up = cv2.resize(p, (W, H), interpolation=flag)
+    road = cv2.resize(z[1] - z[0], (W, H), interpolation=flag) > 0
     return up, road
 
 
@@ -313,6 +325,15 @@ def froc(rows: list[dict], min_pixels: int) -> list[tuple[float, float, float]]:
     return sorted(pts, key=lambda p: -p[2])
 
 
+def _workers(workers: int | None) -> int:
+    import os
+
+    if workers is not None:
+        return max(1, int(workers))
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(4, n or 1))
+
+
 class PointScore:
     """Score frames at an operating point, as the test split and the validation split are.
 
@@ -328,11 +349,12 @@ class PointScore:
     """
 
     def __init__(self, point: OperatingPoint | None = None, thresholds: tuple = THRESHOLDS,
-                 min_precision: float = MIN_PRECISION):
+                 min_precision: float = MIN_PRECISION, interpolation: str = "bilinear"):
         ts = set(thresholds) | ({point.threshold} if point is not None else set())
         self.thresholds = tuple(sorted(ts))
         self.point = point
         self.min_precision = min_precision
+        self.interpolation = interpolation
         self.sweeps: list[FrameSweep] = []
         self.meta: list[list[dict]] = []
         self.confusion = np.zeros((3, 3), np.int64)
@@ -346,7 +368,7 @@ class PointScore:
         (``distance``, ``covered``, ``key``, ``camouflaged``). Returns the (H, W) classes
         at the point (None without a point)."""
         lab = to_three_classes(label)
-        p, road = obstacle_probability(logits, lab.shape)
+        p, road = obstacle_probability(logits, lab.shape, self.interpolation)
         fs = sweep_frame(p, lab, self.thresholds)
         if instances is not None and len(instances) != len(fs.sizes):
             raise ValueError(f"instances: {len(instances)} entries for {len(fs.sizes)} "
@@ -357,30 +379,69 @@ class PointScore:
             return None
         return self._classes(p, road, lab)
 
-    def _classes(self, p, road, lab) -> np.ndarray:
-        classes = classes_at(p, road, self.point)
+    def add_frames(self, logits, labels, instances=None, workers: int | None = None) -> None:
+        """:meth:`add` for many frames, the per-frame work on ``workers`` threads (default
+        the CPUs this process may use, at most 4): OpenCV and numpy release the
+        interpreter, and the frames are added in their order, so the result is the same
+        for any count."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        labels = list(labels)
+        metas = list(instances) if instances is not None else [None] * len(labels)
+        if len(metas) != len(labels):
+            raise ValueError(f"instances: {len(metas)} entries for {len(labels)} frames")
+
+        def one(i):
+            lab = to_three_classes(labels[i])
+            p, road = obstacle_probability(logits[i], lab.shape, self.interpolation)
+            fs = sweep_frame(p, lab, self.thresholds)
+            if metas[i] is not None and len(metas[i]) != len(fs.sizes):
+                raise ValueError(f"instances: {len(metas[i])} entries for {len(fs.sizes)} "
+                                 "ground-truth instances")
+            cls = None if self.point is None else classes_at(p, road, self.point)
+            return fs, lab, cls
+
+        with ThreadPoolExecutor(_workers(workers)) as ex:
+            for i, (fs, lab, cls) in enumerate(ex.map(one, range(len(labels)))):
+                self.sweeps.append(fs)
+                self.meta.append(metas[i] if metas[i] is not None else [{} for _ in fs.sizes])
+                if cls is not None:
+                    self._count(cls, lab)
+
+    def _count(self, classes: np.ndarray, lab: np.ndarray) -> None:
         self.confusion += np.bincount(lab.ravel().astype(np.int64) * 3 + classes.ravel(),
                                       minlength=9).reshape(3, 3)
         self.gt_pixels += int((lab == 2).sum())
         self.tp_pixels += int(((lab == 2) & (classes == 2)).sum())
+
+    def _classes(self, p, road, lab) -> np.ndarray:
+        classes = classes_at(p, road, self.point)
+        self._count(classes, lab)
         return classes
 
-    def at_point(self, point: OperatingPoint, frames) -> PointScore:
+    def at_point(self, point: OperatingPoint, logits, labels,
+                 workers: int | None = None) -> PointScore:
         """A scorer at ``point`` that reuses this one's sweeps (``point.threshold`` must be
-        one of its thresholds): ``frames`` yields the same (logits, label) pairs again,
-        for the pixel counts of the classes."""
+        one of its thresholds): ``logits`` and ``labels`` are the same frames again, for
+        the pixel counts of the classes."""
+        from concurrent.futures import ThreadPoolExecutor
+
         if point.threshold not in self.thresholds:
             raise ValueError(f"at_point: threshold {point.threshold} is not swept")
-        out = PointScore(point, self.thresholds, self.min_precision)
+        labels = list(labels)
+        if len(labels) != len(self.sweeps):
+            raise ValueError(f"at_point: {len(labels)} frames for {len(self.sweeps)} swept")
+        out = PointScore(point, self.thresholds, self.min_precision, self.interpolation)
         out.sweeps, out.meta = self.sweeps, self.meta
-        n = 0
-        for logits, label in frames:
-            lab = to_three_classes(label)
-            p, road = obstacle_probability(logits, lab.shape)
-            out._classes(p, road, lab)
-            n += 1
-        if n != len(self.sweeps):
-            raise ValueError(f"at_point: {n} frames for {len(self.sweeps)} swept")
+
+        def one(i):
+            lab = to_three_classes(labels[i])
+            p, road = obstacle_probability(logits[i], lab.shape, self.interpolation)
+            return classes_at(p, road, point), lab
+
+        with ThreadPoolExecutor(_workers(workers)) as ex:
+            for cls, lab in ex.map(one, range(len(labels))):
+                out._count(cls, lab)
         return out
 
     def _select(self, keep) -> list[np.ndarray]:

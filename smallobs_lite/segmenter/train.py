@@ -160,14 +160,13 @@ def validate_at_point(model, data: SegmentationSet, device: str = "cpu",
     sel = data.instance_select
     keep = None
     sweep = PointScore()
-    for i, (lg, lab) in enumerate(zip(z, data.labels, strict=True)):
-        meta = None if sel is None else [{"counted": bool(v)} for v in sel[i]]
-        sweep.add(lg, lab, meta)
+    sweep.add_frames(z, data.labels, None if sel is None else
+                     [[{"counted": bool(v)} for v in s] for s in sel])
     if sel is not None:
         def keep(m):
             return m["counted"]
     point = sweep.choose(budget, keep)
-    out = sweep.at_point(point, zip(z, data.labels, strict=True)).result(keep)
+    out = sweep.at_point(point, z, data.labels).result(keep)
     out.pop("records")
     return out
 
