@@ -464,7 +464,8 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
 
 
 def _load_recording(args: argparse.Namespace):
-    """(frame, calib or None, history frames or None, description) for `frame`."""
+    """(frame, calib or None, history frames or None, description, sequence name or None)
+    for `frame`."""
     from pathlib import Path
 
     from .data import HDL64E_ELEVATIONS_DEG, VLP16_ELEVATIONS_DEG, Calibration, Frame
@@ -501,7 +502,7 @@ def _load_recording(args: argparse.Namespace):
         from .data.formats import load_kitti_frame
 
         frame, calib = load_kitti_frame(src, args.index, elevations_deg=elev, rings=args.rings)
-        return frame, calib, None, f"KITTI {src} frame {args.index:06d}"
+        return frame, calib, None, f"KITTI {src} frame {args.index:06d}", None
     if src.is_dir():
         from .data import load_sequence
 
@@ -514,7 +515,7 @@ def _load_recording(args: argparse.Namespace):
         # Temporal propagation looks back `history` frames; twice that lets a jump reset.
         back = 2 * _method_params(args).temporal.history
         hist = [seq.read_frame(i) for i in seq.indices[max(0, pos - back):pos]]
-        return seq.read_frame(k), seq.calibration, hist, f"sequence {src} frame {k}"
+        return seq.read_frame(k), seq.calibration, hist, f"sequence {src} frame {k}", seq.name
     if src.suffix.lower() == ".pcd":
         from .data import read_pcd
 
@@ -531,7 +532,7 @@ def _load_recording(args: argparse.Namespace):
         raise ValueError(f"--image is {image.shape[1]}x{image.shape[0]} px but --calib says "
                          f"{calib.width}x{calib.height}")
     frame = Frame(image=image, label=None, points=points, pose=None, index=0)
-    return frame, calib, None, str(src)
+    return frame, calib, None, str(src), None
 
 
 def _cmd_course_data(args: argparse.Namespace) -> int:
@@ -561,10 +562,10 @@ def _cmd_world_stats(args: argparse.Namespace) -> int:
 def _cmd_frame(args: argparse.Namespace) -> int:
     from .report import write_frame_report
 
-    frame, calib, hist, what = _load_recording(args)
+    frame, calib, hist, what, seq_name = _load_recording(args)
     rec = write_frame_report(frame, calib, args.out, _method_params(args),
                              checkpoint=args.checkpoint, history_frames=hist, source=what,
-                             overwrite=args.overwrite)
+                             overwrite=args.overwrite, sequence=seq_name)
     d = rec["diagnostics"]
     t = rec["timings_ms"]
     print(f"input      {what}: {rec['points']} points")
@@ -582,8 +583,14 @@ def _cmd_frame(args: argparse.Namespace) -> int:
     for w in d["warnings"]:
         print(f"WARNING    {w}")
     if "segmentation" in rec:
-        px = rec["segmentation"]["pixels"]
-        print(f"segmenter  {rec['segmentation']['input']}: {px['obstacle']} obstacle pixels")
+        sg = rec["segmentation"]
+        op = sg.get("operating_point")
+        at = ("at the arg-max (the checkpoint records no operating point)" if op is None else
+              f"at its operating point p(obstacle) >= {op['threshold']:g}, components >= "
+              f"{op['min_pixels']} px")
+        print(f"segmenter  {sg['input']}: {sg['pixels']['obstacle']} obstacle pixels {at}")
+        if sg.get("maps_extrinsics"):
+            print(f"maps       built with {sg['maps_extrinsics']}")
     print(f"wrote      {args.out}: {', '.join(rec['files'])}")
     return 0
 

@@ -82,8 +82,31 @@ def segmentation_image(image: np.ndarray, classes: np.ndarray) -> np.ndarray:
     return (out * 0.5 + col * 0.5).astype(np.uint8)
 
 
-def _segment(frame, calib, checkpoint: Path, history_frames):
-    """The network's (H, W) classes for this frame, with the input kind it was trained on."""
+def _maps_extrinsics(cfg: dict, calib, sequence: str | None):
+    """Which T_cam_lidar builds a checkpoint's maps on this recording, and why.
+
+    A run records its extrinsics choice: the rig's refined ones (one per sequence of its
+    data), the coarse ones, or each sequence's calib.json. A recording the run never saw
+    takes its own calibration; so does one whose calibration lacks the coarse extrinsics
+    a coarse-trained run asks for."""
+    ext = cfg.get("refined_T_cam_lidar") if cfg.get("extrinsics") == "refined" else None
+    if isinstance(ext, dict):
+        if sequence is not None and sequence in ext:
+            return np.asarray(ext[sequence], np.float64), (
+                f"the run's refined extrinsics of sequence {sequence}")
+        return None, ("the recording's own calibration (the run's refined extrinsics are "
+                      "those of its rig's sequences, not of this recording)")
+    if cfg.get("extrinsics") == "coarse":
+        if calib.T_cam_lidar_coarse is not None:
+            return "coarse", "the recording's coarse extrinsics (T_cam_lidar_coarse)"
+        return None, ("the recording's own calibration (the run was trained on coarse "
+                      "extrinsics, which this calibration does not hold)")
+    return None, "the recording's own calibration"
+
+
+def _segment(frame, calib, checkpoint: Path, history_frames, sequence: str | None = None):
+    """The network's (H, W) classes for this frame, the input kind it was trained on, its
+    configuration, and which extrinsics built its maps."""
     from .evaluation.operating import classes_of
     from .segmenter.inputs import _network_input
     from .segmenter.model import load_checkpoint
@@ -97,15 +120,12 @@ def _segment(frame, calib, checkpoint: Path, history_frames):
         raise ValueError(f"{checkpoint}: trained on rgb+cm+tp (temporal propagation), which "
                          "needs the frames before this one: give a sequence frame "
                          "(SEQUENCE --frame K), or a checkpoint trained on rgb or rgb+cm")
-    cm = None
+    cm, maps = None, None
     if kind != "rgb":
-        # The checkpoint's own parameters and extrinsics: its inputs were built with them.
+        # The checkpoint's own map parameters: its inputs were built with them.
         map_kind = "current" if kind == "rgb+cm" else kw["temporal"]
-        try:
-            pipe = Pipeline(map_kind, kw["params"], calib=calib, extrinsics=kw["extrinsics"])
-        except ValueError as exc:
-            raise ValueError(f"{checkpoint}: trained with extrinsics "
-                             f"{cfg.get('extrinsics')!r}: {exc}") from None
+        ext, maps = _maps_extrinsics(cfg, calib, sequence)
+        pipe = Pipeline(map_kind, kw["params"], calib=calib, extrinsics=ext)
         for past in history_frames if map_kind != "current" else ():
             pipe(past)
         cm = pipe(frame)
@@ -113,12 +133,12 @@ def _segment(frame, calib, checkpoint: Path, history_frames):
     logits = predict_logits(model, x[None], threads=checkpoint_threads(cfg))[0]
     # At the operating point the run was selected at (chosen on its validation split).
     return classes_of(logits, frame.image.shape[:2], operating_point(cfg, str(checkpoint))), \
-        kind, cfg
+        kind, cfg, maps
 
 
 def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None, *,
                        checkpoint=None, history_frames=None, source: str = "",
-                       overwrite: bool = False) -> dict:
+                       overwrite: bool = False, sequence: str | None = None) -> dict:
     """Run the method on ``frame`` and write the report folder ``out_dir``.
 
     Parameters
@@ -131,6 +151,8 @@ def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None
         ``history_frames``, the frames before this one, oldest first).
     source : what was read (kept in frame.json).
     overwrite : replace an existing ``out_dir``.
+    sequence : the name of the sequence the frame belongs to, if any (a run's refined
+        extrinsics are per sequence).
 
     Returns the frame.json dict.
     """
@@ -151,10 +173,12 @@ def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None
     if checkpoint is not None:
         if calib is None:
             raise ValueError("--checkpoint needs a camera image and its calibration")
-        classes, kind, cfg = _segment(frame, calib, Path(checkpoint), history_frames)
+        classes, kind, cfg, maps = _segment(frame, calib, Path(checkpoint), history_frames,
+                                            sequence)
         images["segmentation.png"] = segmentation_image(frame.image, classes)
         record["segmentation"] = {"checkpoint": str(checkpoint), "input": kind,
                                   "operating_point": cfg.get("operating_point"),
+                                  "maps_extrinsics": maps,
                                   "pixels": {n: int((classes == i).sum()) for i, n in
                                              enumerate(("off-road", "road", "obstacle"))},
                                   "params": cfg.get("method")}

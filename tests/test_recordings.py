@@ -302,3 +302,40 @@ def test_frame_command_refuses_a_mismatched_checkpoint(tmp_path, capsys):
                  "--checkpoint", str(run / "model.pt")]) == 0
     rec = json.loads((out / "frame.json").read_text())
     assert rec["segmentation"]["input"] == "rgb+cm+tp" and (out / "segmentation.png").is_file()
+
+
+@pytest.mark.parametrize("config", ["rgb", "rgb+cm", "rgb+cm+tp"])
+def test_frame_command_runs_every_reference_model_on_every_input_kind(tmp_path, capsys,
+                                                                      config):
+    """A PCD with its image and calib.json, a KITTI frame folder and a sequence frame,
+    with each reference checkpoint: the maps are built with the recording's own
+    calibration (the checkpoint's refined extrinsics belong to its rig's sequences), the
+    classes at the checkpoint's operating point; rgb+cm+tp needs the frames before, so a
+    single frame is refused with a message, never a traceback."""
+    from smallobs_lite.segmenter.runs import reference_checkpoint
+
+    ckpt = str(reference_checkpoint(config))
+    seq = sample_sequence("test", 0)
+    k = seq.indices[6]
+    fr = seq.read_frame(k)
+    pcd = export_pcd_frame(fr, seq.calibration, tmp_path / "pcd")
+    kitti = export_kitti_frame(fr, seq.calibration, tmp_path / "kitti", index=3)
+    inputs = {"pcd": [str(pcd["pcd"]), "--image", str(pcd["image"]), "--calib",
+                      str(pcd["calib"])],
+              "kitti": [str(kitti), "--index", "3"],
+              "sequence": [str(seq.path), "--frame", str(k)]}
+    for name, args in inputs.items():
+        out = tmp_path / f"out-{name}"
+        capsys.readouterr()
+        rc = main(["frame", *args, "--out", str(out), "--checkpoint", ckpt])
+        err = capsys.readouterr().err
+        if config == "rgb+cm+tp" and name != "sequence":
+            assert rc == 2 and "needs the frames before this one" in err, err
+            assert not out.exists()
+            continue
+        assert rc == 0, err
+        rec = json.loads((out / "frame.json").read_text())["segmentation"]
+        assert rec["input"] == config and (out / "segmentation.png").is_file()
+        assert rec["operating_point"] is None or 0 < rec["operating_point"]["threshold"] < 1
+        if config != "rgb":
+            assert "own calibration" in rec["maps_extrinsics"]
