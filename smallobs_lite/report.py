@@ -6,8 +6,12 @@ For a single frame (a PCD file, a KITTI frame, a Small Obstacle Dataset frame) i
 * ``overlay.png``: the image with the LiDAR points by range, the road estimate (green)
   and the obstacle points (magenta, large);
 * ``confidence.png``: the confidence map laid over the image;
-* ``segmentation.png`` (with a checkpoint): the network's classes over the image;
-* ``frame.json``: counts, diagnostics, timings and every parameter used.
+* ``segmentation.png`` (with a checkpoint): the network's classes over the image, and
+  ``classes.png``, the classes themselves (uint8: 0 off-road, 1 road, 2 obstacle), both at
+  the checkpoint's operating point;
+* ``frame.json``: counts, diagnostics, timings, every parameter used and, with a
+  checkpoint, the detected obstacles (box, pixels, mean probability, LiDAR returns on
+  them and their range).
 
 Images are drawn with OpenCV (no plotting library needed). The folder is written to a
 temporary sibling and renamed when complete: a failure leaves nothing half-written.
@@ -26,7 +30,8 @@ from .geometry import pixel_index, project
 from .params import LidarParams, MethodParams
 from .pipeline import FrameResult, Pipeline, run_frame
 
-__all__ = ["overlay_image", "confidence_image", "segmentation_image", "write_frame_report"]
+__all__ = ["overlay_image", "confidence_image", "segmentation_image", "write_frame_report",
+           "detected_obstacles"]
 
 _CLASS_BGR = np.array([[60, 60, 60], [200, 120, 40], [40, 40, 230]], np.uint8)
 
@@ -58,10 +63,20 @@ def overlay_image(image: np.ndarray, res: FrameResult, calib,
     for c, r in ij[obst]:
         cv2.circle(out, (int(c), int(r)), 5, (255, 0, 255), -1)
     n_obst = int(res.obstacle_mask.sum())
-    cv2.putText(out, f"{int(pr.valid.sum())} points in view, {n_obst} obstacle points "
-                     f"(magenta), road estimate ringed green", (10, 24),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)
+    _caption(out, f"{int(pr.valid.sum())} points in view, {n_obst} obstacle points "
+                  f"(magenta), road estimate ringed green")
     return out
+
+
+def _caption(img: np.ndarray, text: str) -> None:
+    """White text on a dark band across the top: readable on a white sky too."""
+    import cv2
+
+    font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.6, 2
+    (w, h), base = cv2.getTextSize(text, font, scale, thick)
+    band = img[:h + base + 14]
+    band[:] = (band.astype(np.float32) * 0.35).astype(np.uint8)
+    cv2.putText(img, text, (10, h + 7), font, scale, (255, 255, 255), thick, cv2.LINE_AA)
 
 
 def confidence_image(image: np.ndarray, cmap: np.ndarray) -> np.ndarray:
@@ -107,7 +122,7 @@ def _maps_extrinsics(cfg: dict, calib, sequence: str | None):
 def _segment(frame, calib, checkpoint: Path, history_frames, sequence: str | None = None):
     """The network's (H, W) classes for this frame, the input kind it was trained on, its
     configuration, and which extrinsics built its maps."""
-    from .evaluation.operating import classes_of
+    from .evaluation.operating import classes_of, obstacle_probability
     from .segmenter.inputs import _network_input
     from .segmenter.model import load_checkpoint
     from .segmenter.runs import checkpoint_threads, inputs_of, operating_point
@@ -132,8 +147,42 @@ def _segment(frame, calib, checkpoint: Path, history_frames, sequence: str | Non
     x = _network_input(frame.image, cm, kw["factor"])
     logits = predict_logits(model, x[None], threads=checkpoint_threads(cfg))[0]
     # At the operating point the run was selected at (chosen on its validation split).
-    return classes_of(logits, frame.image.shape[:2], operating_point(cfg, str(checkpoint))), \
+    size = frame.image.shape[:2]
+    p_obstacle, _ = obstacle_probability(logits, size)
+    return classes_of(logits, size, operating_point(cfg, str(checkpoint))), p_obstacle, \
         kind, cfg, maps
+
+
+def detected_obstacles(classes: np.ndarray, p_obstacle: np.ndarray, points: np.ndarray,
+                       calib) -> list[dict]:
+    """The predicted obstacles of a frame as data: one dict per 4-connected obstacle
+    component of ``classes`` (largest first) with its box ``[x0, y0, x1, y1]`` [px,
+    inclusive], ``pixels``, ``mean_probability`` (of the obstacle class) and the LiDAR
+    returns that project onto it (``lidar_points`` and their ``range_m``: median,
+    nearest)."""
+    import cv2
+
+    n, lab, stats, _ = cv2.connectedComponentsWithStats((classes == 2).astype(np.uint8),
+                                                        connectivity=4)
+    comp = np.zeros(len(points), np.int64)
+    if len(points):
+        pr = project(points, calib)
+        ij = pixel_index(pr.uv[pr.valid])
+        comp[np.flatnonzero(pr.valid)] = lab[ij[:, 1], ij[:, 0]]
+    rng = np.linalg.norm(np.asarray(points)[:, :3].astype(np.float64), axis=1) \
+        if len(points) else np.zeros(0)
+    mean_p = np.bincount(lab.ravel(), weights=p_obstacle.ravel(), minlength=n)
+    out = []
+    for c in range(1, n):
+        x, y, w, h, area = (int(v) for v in stats[c])
+        r = rng[comp == c]
+        out.append({"box": [x, y, x + w - 1, y + h - 1], "pixels": area,
+                    "mean_probability": round(float(mean_p[c] / area), 4),
+                    "lidar_points": int(len(r)),
+                    "range_m": None if not len(r) else {
+                        "median": round(float(np.median(r)), 3),
+                        "nearest": round(float(r.min()), 3)}})
+    return sorted(out, key=lambda o: -o["pixels"])
 
 
 def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None, *,
@@ -158,14 +207,14 @@ def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None
     """
     import cv2
 
-    from .files import atomic_write_bytes, staged_dir
+    from .files import atomic_write_bytes, encode_image, staged_dir
 
     out = Path(out_dir).expanduser().resolve()
     if out.exists() and not overwrite:
         raise FileExistsError(f"--out {out}: exists (pass --overwrite to replace it)")
     res = run_frame(frame, calib, params)
     record = {"source": source, **res.summary()}
-    images = {}
+    images, raw = {}, {}
     if calib is not None:
         img = frame.image
         images["overlay.png"] = overlay_image(img, res, calib, res.params.lidar.max_range)
@@ -173,21 +222,26 @@ def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None
     if checkpoint is not None:
         if calib is None:
             raise ValueError("--checkpoint needs a camera image and its calibration")
-        classes, kind, cfg, maps = _segment(frame, calib, Path(checkpoint), history_frames,
-                                            sequence)
+        classes, p_obs, kind, cfg, maps = _segment(frame, calib, Path(checkpoint),
+                                                   history_frames, sequence)
         images["segmentation.png"] = segmentation_image(frame.image, classes)
+        raw["classes.png"] = classes
         record["segmentation"] = {"checkpoint": str(checkpoint), "input": kind,
                                   "operating_point": cfg.get("operating_point"),
                                   "maps_extrinsics": maps,
                                   "pixels": {n: int((classes == i).sum()) for i, n in
                                              enumerate(("off-road", "road", "obstacle"))},
-                                  "params": cfg.get("method")}
+                                  "params": cfg.get("method"),
+                                  "obstacles": detected_obstacles(classes, p_obs,
+                                                                  frame.points, calib)}
     with staged_dir(out) as tmp:
         for name, bgr in images.items():
             ok, buf = cv2.imencode(".png", bgr)
             if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
                 raise RuntimeError(f"PNG encoding of {name} failed")
             atomic_write_bytes(tmp / name, buf.tobytes())
-        record["files"] = sorted(images) + ["frame.json"]
+        for name, classes in raw.items():  # uint8 0 off-road, 1 road, 2 obstacle
+            atomic_write_bytes(tmp / name, encode_image(classes))
+        record["files"] = sorted(list(images) + list(raw)) + ["frame.json"]
         atomic_write_bytes(tmp / "frame.json", (json.dumps(record, indent=1) + "\n").encode())
     return record

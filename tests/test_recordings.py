@@ -312,6 +312,7 @@ def test_frame_command_runs_every_reference_model_on_every_input_kind(tmp_path, 
     calibration (the checkpoint's refined extrinsics belong to its rig's sequences), the
     classes at the checkpoint's operating point; rgb+cm+tp needs the frames before, so a
     single frame is refused with a message, never a traceback."""
+    from smallobs_lite.files import read_label
     from smallobs_lite.segmenter.runs import reference_checkpoint
 
     ckpt = str(reference_checkpoint(config))
@@ -339,3 +340,13 @@ def test_frame_command_runs_every_reference_model_on_every_input_kind(tmp_path, 
         assert rec["operating_point"] is None or 0 < rec["operating_point"]["threshold"] < 1
         if config != "rgb":
             assert "own calibration" in rec["maps_extrinsics"]
+        # The result as data: the classes image and the list of detected obstacles.
+        classes = read_label(out / "classes.png")
+        assert classes.shape == (720, 1280) and set(np.unique(classes)) <= {0, 1, 2}
+        obst = rec["obstacles"]
+        assert sum(o["pixels"] for o in obst) == rec["pixels"]["obstacle"] == \
+            int((classes == 2).sum())
+        for o in obst:
+            x0, y0, x1, y1 = o["box"]
+            assert (classes[y0:y1 + 1, x0:x1 + 1] == 2).sum() >= o["pixels"]
+            assert 0 <= o["mean_probability"] <= 1 and o["lidar_points"] >= 0
