@@ -632,7 +632,7 @@ def curve_thresholds(record: dict, config: str, level: float) -> list[float] | N
 
 
 def _labelled(seq) -> list[int]:
-    return [int(k) for i, k in enumerate(seq.indices) if seq.has_label(i)]
+    return seq.labelled_frames
 
 
 def _limit(seqs, n):

@@ -233,3 +233,35 @@ def test_the_checkpoints_operating_point_reaches_evaluate_and_frame(tmp_path):
         obstacle[name] = (metrics["pdr"], rec["pixels"]["obstacle"])
     assert obstacle["never"] == (0.0, 0)
     assert obstacle["always"][0] > 0.5 and obstacle["always"][1] > 1000
+
+
+def test_a_recording_numbered_from_100_goes_through_calibrate_and_pooling(tmp_path, capsys):
+    """Real recordings rarely start at frame 0: frame numbers, not positions, choose the
+    labelled frames of the pooled refinement (it raised IndexError from 100 on)."""
+    import shutil
+
+    from smallobs_lite.data import load_sequence, write_frame
+    from smallobs_lite.data.paths import samples_root
+    from smallobs_lite.extrinsics.refine import pool_samples
+    from smallobs_lite.files import load_npy
+
+    split = tmp_path / "rig"
+    for src in sorted((samples_root() / "test").iterdir()):
+        seq = load_sequence(src)
+        dst = split / src.name
+        for k in seq.indices[:6]:
+            fr = seq.read_frame(k)
+            write_frame(dst, k + 100, fr.image, fr.points, label=fr.label)
+            (dst / "odometry").mkdir(parents=True, exist_ok=True)
+            shutil.copy(src / "odometry" / f"{k:010d}.npy",
+                        dst / "odometry" / f"{k + 100:010d}.npy")
+        shutil.copy(src / "calib.json", dst / "calib.json")
+        assert load_npy(dst / "odometry" / "0000000100.npy").shape == (7,)
+    seqs = [load_sequence(p) for p in sorted(split.iterdir())]
+    assert seqs[0].indices[0] == 100 and seqs[0].labelled_frames[:2] == [100, 101]
+    samples = pool_samples(seqs, frames_per_sequence=3)
+    assert {s.index for s in samples} <= set(range(100, 106))
+    assert main(["calibrate", str(split), "--frames-per-sequence", "3"]) in (0, 1)
+    assert "2 sequences pooled" in capsys.readouterr().out
+    assert main(["calibrate", str(seqs[0].path), "--frames", "100:104"]) in (0, 1)
+    assert f"{seqs[0].name}: 4 frames" in capsys.readouterr().out

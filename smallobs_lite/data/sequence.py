@@ -212,6 +212,11 @@ class Sequence:
         """Whether position ``i`` (not frame number) has a label file."""
         return self.indices[i] in self._labels
 
+    @property
+    def labelled_frames(self) -> list[int]:
+        """The frame numbers (as in the file names) that have a label file, in order."""
+        return [int(k) for k in self.indices if k in self._labels]
+
     def __iter__(self):
         for i in range(len(self)):
             yield self[i]

@@ -329,7 +329,7 @@ def pool_samples(sequences, frames_per_sequence: int | None = None, select: str 
     same_rig([s.calibration for s in seqs], names=[str(s.path) for s in seqs], start=start)
     out = []
     for seq in seqs:
-        labelled = [k for k in seq.indices if seq.has_label(k)]
+        labelled = seq.labelled_frames  # frame numbers: a recording may start at 100
         if frames_per_sequence is not None and len(labelled) > frames_per_sequence:
             pick = np.linspace(0, len(labelled) - 1, frames_per_sequence).round().astype(int)
             labelled = [labelled[i] for i in pick]
