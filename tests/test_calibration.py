@@ -257,3 +257,31 @@ def test_the_refinement_ends_alike_on_another_cpu(tmp_path):
                    for n in ("here", "narrowed"))
     err = axis_errors(here, other)
     assert err[:3].max() <= 0.02 and err[3:].max() <= 0.2, err
+
+
+def test_the_refinement_projects_with_the_lens_and_skew_of_geometry_project():
+    """Samples are chosen with geometry.project (distortion and skew included) and scored
+    by the refinement's torch projection: one camera model for both (with k1 = -0.3 they
+    differed by about 13 px)."""
+    from smallobs_lite.extrinsics.loss import PackedSamples
+
+    K_d = np.array([[350.0, 0.7, 320.0], [0, 352.0, 180.0], [0, 0, 1]])
+    cam = Calibration(K=K_d, T_cam_lidar=T_TRUE, width=W, height=H,
+                      distortion=[-0.3, 0.08, 0.001, -0.002, 0.0], source="test")
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(3, 30, 400), rng.uniform(-8, 8, 400),
+                           rng.uniform(-2, 1, 400)])
+    mask = np.zeros((H, W), bool)
+    mask[100:120, 100:120] = True
+    s = CalibSample(points=pts, mask=mask, dt=distance_transform(mask), index=0,
+                    rings=np.zeros(len(pts), int))
+    packed = PackedSamples([s], W, H, distortion=cam.distortion)
+    u, v, _, front = packed.project(torch.as_tensor(K_d), torch.as_tensor(T_TRUE))
+    ref = project(pts, cam)
+    ok = ref.valid & front.numpy()
+    assert ok.sum() > 100
+    err = np.abs(np.column_stack([u.numpy(), v.numpy()])[ok] - ref.uv[ok]).max()
+    assert err < 0.01, err
+    plain = PackedSamples([s], W, H)  # the pinhole alone is far off on this lens
+    u0, v0, _, _ = plain.project(torch.as_tensor(K_d), torch.as_tensor(T_TRUE))
+    assert np.abs(np.column_stack([u0.numpy(), v0.numpy()])[ok] - ref.uv[ok]).max() > 5

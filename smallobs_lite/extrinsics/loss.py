@@ -114,12 +114,18 @@ class PackedSamples:
     samples : list of CalibSample (points (M, 3) LiDAR frame, mask (H, W) bool, dt).
     width, height : image size [px].
     margin : crop margin [px] around each mask's box.
+    distortion : (5,) the camera's OpenCV distortion (k1, k2, p1, p2, k3) or None: the
+        projection is :func:`smallobs_lite.geometry.project`'s model, lens and skew
+        included, so that samples are chosen and scored with one camera model.
     """
 
-    def __init__(self, samples, width: int, height: int, margin: int = CROP_MARGIN):
+    def __init__(self, samples, width: int, height: int, margin: int = CROP_MARGIN,
+                 distortion=None):
         import torch
 
         self.width, self.height = int(width), int(height)
+        d = None if distortion is None else np.asarray(distortion, np.float64).ravel()
+        self.distortion = None if d is None or not np.any(d) else tuple(float(v) for v in d)
         self.n = len(samples)
         pts, sid, flat, geo, rows, cols, seg_a, seg_b = [], [], [], [], [], [], [], []
         normals = []
@@ -178,14 +184,23 @@ class PackedSamples:
         return int(self.seg_a.numel())
 
     def project(self, K, T, z_min: float = 0.5):
-        """Pixel coordinates (u, v), depth z and the in-front mask of every point."""
+        """Pixel coordinates (u, v), depth z and the in-front mask of every point: the
+        pinhole with skew and, when the camera has one, OpenCV's radial-tangential lens
+        (the model of :func:`smallobs_lite.geometry.project`), differentiable."""
         import torch
 
         Xc = self.points @ T[:3, :3].T + T[:3, 3]
         z = Xc[:, 2]
         front = z > z_min
         zs = torch.where(front, z, torch.ones_like(z))
-        return K[0, 0] * Xc[:, 0] / zs + K[0, 2], K[1, 1] * Xc[:, 1] / zs + K[1, 2], z, front
+        x, y = Xc[:, 0] / zs, Xc[:, 1] / zs
+        if self.distortion is not None:
+            k1, k2, p1, p2, k3 = self.distortion
+            r2 = x * x + y * y
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            x, y = (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+                    y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+        return K[0, 0] * x + K[0, 1] * y + K[0, 2], K[1, 1] * y + K[1, 2], z, front
 
     def terms(self, K, T, z_min: float = 0.5, extras: bool = True) -> Terms:
         """The three quantities of the module docstring at ``T`` (torch, differentiable).
@@ -255,13 +270,14 @@ class PackedSamples:
         return (per * weights).sum() / weights.sum()
 
 
-def pack(samples, width: int, height: int):
+def pack(samples, width: int, height: int, distortion=None):
     """The obstacle samples and the road-edge samples (``kind == "edge"``) of a list, each
-    packed (:class:`PackedSamples`), or None where the list has none of that kind."""
+    packed (:class:`PackedSamples`, with the camera's ``distortion``), or None where the
+    list has none of that kind."""
     obs = [s for s in samples if getattr(s, "kind", "obstacle") != "edge"]
     edge = [s for s in samples if getattr(s, "kind", "obstacle") == "edge"]
-    return (PackedSamples(obs, width, height) if obs else None,
-            PackedSamples(edge, width, height) if edge else None)
+    return (PackedSamples(obs, width, height, distortion=distortion) if obs else None,
+            PackedSamples(edge, width, height, distortion=distortion) if edge else None)
 
 
 def geman_mcclure(d, scale: float):

@@ -115,7 +115,8 @@ def observability(samples, calib, T, tol_deg: float = 0.1, tol_cm: float = 2.0,
         if edges is not None:
             raise ValueError("observability: edges= goes with packed samples; a list of "
                              "samples carries its road-edge samples itself (kind='edge')")
-        obs_pack, edges = pack(list(samples), width, height)
+        obs_pack, edges = pack(list(samples), width, height,
+                               getattr(calib, "distortion", None))
     scale = np.array([tol_cm / 100.0] * 3 + [np.radians(tol_deg)] * 3)
     Kt = torch.as_tensor(np.asarray(K, np.float64))
     Tt = torch.as_tensor(np.asarray(T, np.float64))

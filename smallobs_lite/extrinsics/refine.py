@@ -419,7 +419,8 @@ def hausdorff_loss(samples, calib: Calibration, T, kind: str = "hard",
         raise ValueError(f"loss: expected one of {LOSSES}, got {kind!r}")
     K, width, height = _camera(calib)
     packed = samples if isinstance(samples, PackedSamples) else \
-        PackedSamples([s for s in samples if s.kind != "edge"], width, height)
+        PackedSamples([s for s in samples if s.kind != "edge"], width, height,
+                      distortion=getattr(calib, "distortion", None))
     Tt, as_float = _as_T(T)
     Kt = import_torch().as_tensor(np.asarray(K, dtype=np.float64))
     loss = packed.reduce(packed.terms(Kt, Tt, extras=False).hausdorff, kind, beta)
@@ -626,7 +627,7 @@ def _trim(samples, calib, T, trim_px: float):
     if not obs:
         return list(samples), 0
     K, width, height = _camera(calib)
-    packed = PackedSamples(obs, width, height)
+    packed = PackedSamples(obs, width, height, distortion=getattr(calib, "distortion", None))
     with torch.no_grad():
         hd = packed.terms(torch.as_tensor(K), torch.as_tensor(np.asarray(T, np.float64)),
                           extras=False).hausdorff.numpy()
@@ -753,7 +754,7 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
     t_start = time.perf_counter()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    packed, edges = pack(good, width, height)
+    packed, edges = pack(good, width, height, getattr(calib, "distortion", None))
     ob = observability(packed, calib, T0, min_shift_px=p.min_shift_px, edges=edges)
     how = "left free" if p.weak_max is None else \
         "kept at T_init" if p.weak_max == 0 else f"within {p.weak_max:g} steps of T_init"
