@@ -88,16 +88,37 @@ def test_temporal_evaluation_has_no_hidden_state():
 # ------------------------------------------------------------------------- rings
 
 
-def test_kitti_rings_from_scan_order_are_exact(tmp_path):
+def test_kitti_rings_from_scan_order_hold_on_an_hdl64e_with_laser_offsets(tmp_path):
+    """The fixture's lasers start about 20 cm above the origin, as a real HDL-64E's: seen
+    from the origin a row's elevation spreads by about 1.5 deg (5-95 %) and 0.6 deg
+    beyond 10 m, as in a real KITTI file. The decision rests on the file's order (a turn
+    per row, rows of like size) and each row's own elevation fitted as e0 + c / r: the
+    rings come out right where a spread limit on the raw elevations refused the order
+    and the elevation table got 2 % right."""
+    from smallobs_lite.data import elevation_deg
+
     xyzr, truth, elev = hdl64_scan(seed=3)
+    el, r = elevation_deg(xyzr), np.hypot(xyzr[:, 0], xyzr[:, 1])
+    spread = [np.subtract(*np.percentile(el[truth == k], [95, 5])) for k in range(64)]
+    far = [np.subtract(*np.percentile(el[(truth == k) & (r > 10)], [95, 5]))
+           for k in range(64) if ((truth == k) & (r > 10)).sum() > 20]
+    assert np.median(spread) > 1.3 and 0.4 < np.median(far) < 0.8
     path = write_kitti_bin(tmp_path / "000000.bin", xyzr)
     pts = read_kitti_velodyne(path)  # auto: the file is laser by laser
-    np.testing.assert_array_equal(pts[:, 4], truth)
-    # The nominal table alone gets far fewer right (the unit's own offsets)
+    assert np.mean(pts[:, 4] == truth) > 0.995
     by_table = read_kitti_velodyne(path, rings="elevation")
-    assert np.mean(by_table[:, 4] == truth) < 0.9
+    assert np.mean(by_table[:, 4] == truth) < 0.1
     with pytest.raises(ValueError, match="rings"):
         read_kitti_velodyne(path, rings="guess")
+    # Without offsets (all lasers at the origin) every ring is exact.
+    xyzr0, truth0, _ = hdl64_scan(seed=3, offsets=False)
+    ring0, why = rings_from_scan_order(xyzr0)
+    assert why is None and np.array_equal(ring0, truth0)
+    # A file whose rows mix lasers is refused with the reason.
+    mixed = xyzr.copy()
+    mixed[::2] = mixed[::2][np.random.default_rng(0).permutation(len(mixed[::2]))]
+    ring, why = rings_from_scan_order(mixed)
+    assert ring is None and why
 
 
 def test_emulating_16_rings_says_what_it_kept():

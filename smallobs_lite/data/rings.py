@@ -212,19 +212,26 @@ def ring_profile(points, ring: int, azimuth_range_deg=None):
     return idx, az, rng
 
 
-def rings_from_scan_order(points, turns_range=(8, 128), max_spread_deg: float = 0.35):
+def rings_from_scan_order(points, turns_range=(8, 128), max_spread_deg: float = 0.35,
+                          size_range: tuple = (0.4, 1.6)):
     """Laser rings of a cloud stored laser by laser (KITTI's HDL-64 ``.bin`` files, many
     drivers' unorganised exports), recovered from the order of the points.
 
-    Each laser's points form one 360-degree sweep, so the azimuth unwrapped along the file
-    turns once per laser; a laser change is where the elevation jumps, found near each
-    whole turn. Rings are then numbered by elevation, 0 = lowest.
+    What the file order shows decides: each laser's points form one 360-degree sweep, so
+    the azimuth unwrapped along the file turns once per laser, each row holds about as
+    many points as the others, and a laser change is where the elevation jumps, found near
+    each whole turn. A real unit's lasers do not start at the sensor's origin (an HDL-64E's
+    sit about 20 cm above it), so a row's elevation seen from the origin climbs as its
+    returns come nearer, by ``offset / range``: each row is fitted as ``e0 + c / r`` (e0
+    the laser's own elevation, c its offset), and the rows are numbered by e0, 0 = lowest.
 
     Parameters
     ----------
     points : (N, >=3) array_like, x, y, z [m], in file order.
     turns_range : plausible numbers of lasers; outside it the cloud is not laser by laser.
-    max_spread_deg : largest elevation spread (median absolute deviation) within a laser.
+    max_spread_deg : largest elevation spread within a row (median absolute deviation)
+        left by that fit: a row that mixes lasers spreads by their spacing.
+    size_range : every row holds this share of the median row's points (min, max).
 
     Returns
     -------
@@ -268,13 +275,34 @@ def rings_from_scan_order(points, turns_range=(8, 128), max_spread_deg: float = 
     if span.min() < 0.75 or span.max() > 1.25:
         return None, (f"a laser's sweep turns {span.min():.2f}-{span.max():.2f} times (a long "
                       "gap in its returns?): not one turn per laser")
-    group = np.repeat(np.arange(K), np.diff(bounds))
-    med = np.array([np.median(el[a:b]) for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
-    spread = np.array([np.median(np.abs(el[a:b] - m)) for a, b, m in
-                       zip(bounds[:-1], bounds[1:], med, strict=True)])
+    sizes = np.diff(bounds)
+    rel_size = sizes / np.median(sizes)
+    if rel_size.min() < size_range[0] or rel_size.max() > size_range[1]:
+        return None, (f"the rows hold {rel_size.min():.2f}-{rel_size.max():.2f} times the "
+                      "median row's points: not one laser per row")
+    group = np.repeat(np.arange(K), sizes)
+    inv_r = 1.0 / np.maximum(np.hypot(P[:, 0], P[:, 1]), 0.5)
+    e0 = np.empty(K)
+    spread = np.empty(K)
+    for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        e0[i], spread[i] = _row_elevation(el[a:b], inv_r[a:b])
     if spread.max() > max_spread_deg:
-        return None, (f"a laser's elevations spread {spread.max():.2f} deg (more than "
-                      f"{max_spread_deg}): not stored laser by laser")
+        return None, (f"a row's elevations spread {spread.max():.2f} deg around the laser's "
+                      f"own (more than {max_spread_deg}): not stored laser by laser")
     rank = np.empty(K, np.int64)
-    rank[np.argsort(med, kind="stable")] = np.arange(K)
+    rank[np.argsort(e0, kind="stable")] = np.arange(K)
     return rank[group], None
+
+
+def _row_elevation(el: np.ndarray, inv_r: np.ndarray) -> tuple[float, float]:
+    """A laser's own elevation [deg] from its row, ``el = e0 + c / r`` (least squares, then
+    once more without the points farther than 3 deviations), and the deviation left
+    (median absolute)."""
+    A = np.column_stack([np.ones_like(inv_r), inv_r])
+    keep = np.ones(len(el), bool)
+    for _ in range(2):
+        coef, *_ = np.linalg.lstsq(A[keep], el[keep], rcond=None)
+        res = el - A @ coef
+        mad = float(np.median(np.abs(res[keep])))
+        keep = np.abs(res) <= max(3 * 1.4826 * mad, 1e-3)
+    return float(coef[0]), mad
