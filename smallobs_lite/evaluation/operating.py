@@ -16,8 +16,9 @@ the area far more than with what the inputs add. So every network here is scored
   detected when 20 % of its pixels lie in true detections (the paper's rule, with the
   credit of blobs that are mostly elsewhere withdrawn: a blob over the whole road is one
   false component, not a detection of every obstacle on it);
-* ``threshold`` and ``min_pixels`` are the pair with the highest validation IDR whose
-  false components per frame stay within ``budget`` (:data:`FALSE_PER_FRAME`).
+* ``threshold`` and ``min_pixels`` are the pair (among :data:`SELECT_THRESHOLDS` and
+  :data:`MIN_SIZES`) with the highest validation IDR whose false components per frame
+  stay within ``budget`` (:data:`FALSE_PER_FRAME`).
 
 The threshold and minimum size are saved in the checkpoint and used by ``predict``,
 ``evaluate``, ``frame`` and the notebooks. Sweeping the threshold at the chosen minimum
@@ -37,6 +38,7 @@ from ..data.labels import obstacle_instances, to_three_classes
 from ..params import TrainParams
 
 __all__ = ["OperatingPoint", "FALSE_PER_FRAME", "MIN_PRECISION", "THRESHOLDS", "MIN_SIZES",
+           "SELECT_THRESHOLDS",
            "obstacle_probability", "classes_at", "classes_of", "FrameSweep", "PointScore",
            "sweep_frame", "sweep_table", "choose_point", "froc"]
 
@@ -57,6 +59,9 @@ MIN_PRECISION = 0.02
 #: The thresholds on p(obstacle) and the minimum component sizes [full-resolution px]
 #: that the operating point is chosen among.
 THRESHOLDS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
+#: The thresholds the operating point is chosen among on validation, at every check of a
+#: training run: fewer than the test curve's (each costs a labelling of every frame).
+SELECT_THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 MIN_SIZES = (1, 16, 36, 64, 144)
 
 

@@ -112,15 +112,27 @@ def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
     threads: 25 and 37). ``threads``: torch's
     CPU threads (default :data:`smallobs_lite.optional.TORCH_THREADS`, a fixed count so
     that the same model and input give the same classes on every machine)."""
+    out = [z.argmax(1).to(torch.uint8).numpy()
+           for z in _forward(model, x, batch, device, threads)]
+    return np.concatenate(out) if out else np.zeros((0,) + x.shape[2:], np.uint8)
+
+
+def _forward(model, x: np.ndarray, batch: int, device: str, threads: int | None):
+    """The model's logits on ``x``, ``batch`` frames at a time, as CPU tensors. On the CPU
+    the network runs in the channels-last memory format (a copy: the model passed is left
+    as it is), which oneDNN's convolutions take about 1.4x faster for inference."""
     from ..optional import torch_threads
 
-    model.eval()
-    out = []
+    net = model
+    if str(device) == "cpu":
+        net = copy.deepcopy(model).to(memory_format=torch.channels_last)
+    net.eval()
     with torch.no_grad(), torch_threads(threads):
         for i in range(0, len(x), batch):
-            logits = model(torch.from_numpy(x[i:i + batch]).to(device))
-            out.append(logits.argmax(1).to(torch.uint8).cpu().numpy())
-    return np.concatenate(out) if out else np.zeros((0,) + x.shape[2:], np.uint8)
+            xb = torch.from_numpy(x[i:i + batch]).to(device)
+            if str(device) == "cpu":
+                xb = xb.contiguous(memory_format=torch.channels_last)
+            yield net(xb).float().cpu()
 
 
 def predict_logits(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
@@ -128,13 +140,7 @@ def predict_logits(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
     """The network's (N, 3, h, w) float32 logits for inputs (N, C, h, w); ``batch`` and
     ``threads`` as in :func:`predict`. The operating point decides classes from them at
     full resolution (:mod:`smallobs_lite.evaluation.operating`)."""
-    from ..optional import torch_threads
-
-    model.eval()
-    out = []
-    with torch.no_grad(), torch_threads(threads):
-        for i in range(0, len(x), batch):
-            out.append(model(torch.from_numpy(x[i:i + batch]).to(device)).float().cpu().numpy())
+    out = [np.ascontiguousarray(z.numpy()) for z in _forward(model, x, batch, device, threads)]
     return np.concatenate(out) if out else np.zeros((0, 3) + x.shape[2:], np.float32)
 
 
@@ -150,7 +156,7 @@ def validate_at_point(model, data: SegmentationSet, device: str = "cpu",
 
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
     """
-    from ..evaluation.operating import PointScore
+    from ..evaluation.operating import SELECT_THRESHOLDS, PointScore
 
     if data.labels is None:
         raise ValueError("validate_at_point: the set has no full-resolution labels (build "
@@ -159,7 +165,7 @@ def validate_at_point(model, data: SegmentationSet, device: str = "cpu",
         else logits
     sel = data.instance_select
     keep = None
-    sweep = PointScore()
+    sweep = PointScore(thresholds=SELECT_THRESHOLDS)
     sweep.add_frames(z, data.labels, None if sel is None else
                      [[{"counted": bool(v)} for v in s] for s in sel])
     if sel is not None:
