@@ -378,17 +378,22 @@ def idr_by_band(results: dict, ax=None):
 
 
 def ablation_intervals(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), figsize=(13, 3.8)):
-    """Table 1's rows of an ablation record: IDR with 95 % bootstrap intervals over
-    physical obstacles on all test instances, on those the LiDAR map covers and on the
-    others (left), and the paired difference of each row to the image-only row (right).
+    """Table 1's rows of an ablation record: IDR with 95 % intervals (over seeds and
+    physical obstacles) on the test instances (within the LiDAR's reach, for a record
+    scored at operating points), on those the LiDAR map covers and on the others (left),
+    and the paired difference of each row to the image-only row (right).
 
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
     """
-    from ..ablation import row_interval
+    from ..ablation import SUBSETS, row_interval
 
     plt = _plt()
     rows = [r for r in rows if r in record["results"]]
-    subsets = ("all", "covered", "uncovered")
+    inst = record.get("instances") or []
+    # A record scored at operating points splits the instances within the LiDAR's reach.
+    at_point = bool(inst) and "in_range" in inst[0]
+    subsets = ("in range", "covered", "uncovered") if at_point else ("all", "covered",
+                                                                      "uncovered")
     fig, (a, b) = plt.subplots(1, 2, figsize=figsize,
                                gridspec_kw={"width_ratios": [3, 2]})
 
@@ -404,9 +409,7 @@ def ablation_intervals(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), figsiz
                         fmt="none", ecolor="k", capsize=4, lw=1)
 
     bars(a, rows)
-    inst = record.get("instances") or []
-    n = {"all": len(inst), "covered": sum(1 for i in inst if i.get("covered") is True),
-         "uncovered": sum(1 for i in inst if i.get("covered") is False)}
+    n = {s: sum(1 for i in inst if SUBSETS[s][1](i)) for s in subsets}
     a.set_xticks(np.arange(len(subsets)))
     a.set_xticklabels([f"{s}\n({n[s]} instance-frames)" for s in subsets])
     a.set_ylim(0, 1)
