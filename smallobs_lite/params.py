@@ -443,6 +443,10 @@ class TrainParams(Params):
     budget: float = _f(2.0, "false components / frame", "false obstacle components per "
                        "validation frame allowed at the operating point (argued in "
                        "evaluation.operating)")
+    select_after: float = _f(0.7, "", "share of the schedule after which iterates are "
+                             "validated and eligible to be kept: the cosine learning rate "
+                             "has fallen below a fifth of its peak there and the validation "
+                             "curve has settled (0: every eval_every steps from the start)")
     ema: float = _f(0.0, "", "decay of an exponential moving average of the weights, "
                     "which is validated and kept instead of the raw ones (0: off)")
     warmup: int = _f(0, "iterations", "linear learning-rate warm-up before the schedule")
@@ -468,7 +472,7 @@ class TrainParams(Params):
             if len(c) != 2 or min(c) < 8:
                 raise ValueError(f"train.crop: expected (h, w) of at least 8x8 px or None, "
                                  f"got {self.crop!r}")
-        for name in ("obstacle_share", "map_dropout"):
+        for name in ("obstacle_share", "map_dropout", "select_after"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"train.{name}: expected a share in [0, 1], got "
                                  f"{getattr(self, name)!r}")

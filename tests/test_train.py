@@ -35,10 +35,15 @@ def test_short_training_run_selects_on_validation():
     seen = []
     model, hist = train_segmenter(train, val, iters=30, batch=4, eval_every=10,
                                   widths=(8, 16, 16, 16), device="cpu", crop=(48, 96),
+                                  select_after=0.0,
                                   on_eval=lambda i, m, r: seen.append((i, r["idr"])))
     assert np.mean(hist["loss"][-5:]) < np.mean(hist["loss"][:5])
     assert [i for i, _ in hist["val"]] == [10, 20, 30] == [i for i, _ in seen]
     assert hist["best_iteration"] in (10, 20, 30)
+    # By default only the settled end of the schedule is validated and eligible.
+    _, late = train_segmenter(train, val, iters=20, batch=2, eval_every=4,
+                              widths=(8, 8, 8, 8), crop=(32, 64))
+    assert [i for i, _ in late["val"]] == [16, 20] and late["best_iteration"] in (16, 20)
     r = evaluate_set(model, val)
     assert {"idr", "ifdr", "pdr", "miou"} <= set(r)
     with pytest.raises(ValueError, match="differ"):

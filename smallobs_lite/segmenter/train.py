@@ -240,7 +240,9 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
         ("log": the authors' 1 / ln(1.02 + p) class weights, or "none"), ``schedule``
         ("cosine", from ``lr`` down to 0 at ``iters``, so short runs end on a settled
         network; or "constant"), ``warmup``, ``ema`` (validate and keep an average of the
-        weights), ``map_dropout`` (crops trained without the map), ``eval_every``,
+        weights), ``map_dropout`` (crops trained without the map), ``eval_every`` and
+        ``select_after`` (validated every ``eval_every`` steps from that share of the
+        schedule on, and at the last step),
         ``widths``, ``threads`` (torch's CPU threads: a fixed count, so that a seed gives
         the same network on every machine); ``**overrides`` change fields
         (``train_segmenter(tr, va, iters=30)``).
@@ -317,7 +319,9 @@ def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_ev
         if ema is not None:
             _ema_update(ema, model, p.ema)
         history["loss"].append(loss)
-        if i % p.eval_every == 0 or i == iters:
+        # Validated (and eligible) only once the schedule has settled: earlier iterates
+        # swing from one check to the next, and keeping the luckiest is a lottery.
+        if (i % p.eval_every == 0 and i >= p.select_after * iters) or i == iters:
             net = ema if ema is not None else model
             if p.select == "operating_point":
                 r = validate_at_point(net, val, device, threads=p.threads, budget=p.budget)
