@@ -178,3 +178,23 @@ def test_the_budget_and_instances_that_count(val):
             validate_at_point(None, val, logits=y)
     finally:
         val.instance_select = None
+
+
+def test_predict_decides_at_the_point_like_classes_of():
+    import torch
+
+    from smallobs_lite.segmenter.model import CompactSegmenter
+    from smallobs_lite.segmenter.train import predict, predict_logits
+
+    torch.manual_seed(0)
+    net = CompactSegmenter(in_channels=4)
+    x = np.random.default_rng(0).random((2, 4, 48, 96), dtype=np.float32)
+    point = OperatingPoint(0.3, 4)
+    got = predict(net, x, point=point, size=(96, 192))
+    assert got.shape == (2, 96, 192) and got.dtype == np.uint8
+    z = predict_logits(net, x)
+    for g, zi in zip(got, z, strict=True):
+        assert np.array_equal(g, classes_of(zi, (96, 192), point))
+    assert predict(net, x).shape == (2, 48, 96)  # arg-max at the network's resolution
+    with pytest.raises(ValueError, match="size"):
+        predict(net, x, point=point)

@@ -104,14 +104,32 @@ class CropSampler:
 
 
 def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
-            threads: int | None = None) -> np.ndarray:
-    """Class predictions (N, h, w) uint8 for inputs (N, C, h, w).
+            threads: int | None = None, point=None,
+            size: tuple[int, int] | None = None) -> np.ndarray:
+    """Class predictions for inputs (N, C, h, w).
+
+    Without ``point``: the arg-max of the logits, (N, h, w) uint8 at the network's
+    resolution. With ``point`` (an :class:`~smallobs_lite.evaluation.operating.OperatingPoint`,
+    e.g. ``runs.operating_point(cfg)`` of a checkpoint): (N, H, W) uint8 classes decided at
+    full resolution ``size`` (H, W) [px] at that threshold and minimum component size, as
+    ``evaluate`` and ``frame`` decide them.
 
     One frame at a time by default: on one thread of a 2-core machine a batch of 8 ran at
     14 frames/s and single frames at 19 (``python -m smallobs_lite bench segmenter``; two
     threads: 25 and 37). ``threads``: torch's
     CPU threads (default :data:`smallobs_lite.optional.TORCH_THREADS`, a fixed count so
-    that the same model and input give the same classes on every machine)."""
+    that the same model and input give the same classes on every machine).
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``."""
+    if point is not None:
+        from ..evaluation.operating import classes_of
+
+        if size is None or len(size) != 2 or min(int(v) for v in size) < 1:
+            raise ValueError(f"predict: point= decides classes at full resolution; give "
+                             f"size=(H, W) in pixels (got size={size!r})")
+        out = [classes_of(z, size, point) for zb in _forward(model, x, batch, device, threads)
+               for z in zb.numpy()]
+        return np.stack(out) if out else np.zeros((0,) + tuple(int(v) for v in size), np.uint8)
     out = [z.argmax(1).to(torch.uint8).numpy()
            for z in _forward(model, x, batch, device, threads)]
     return np.concatenate(out) if out else np.zeros((0,) + x.shape[2:], np.uint8)
