@@ -470,9 +470,12 @@ def _load_recording(args: argparse.Namespace):
 
     from .data import HDL64E_ELEVATIONS_DEG, VLP16_ELEVATIONS_DEG, Calibration, Frame
     from .files import read_image
+    from .lidar.sensors import PROFILES
 
     elev = {"vlp16": VLP16_ELEVATIONS_DEG, "hdl64": HDL64E_ELEVATIONS_DEG,
             None: None}[args.elevations]
+    if elev is None and args.sensor in PROFILES:  # a named sensor brings its table
+        elev = np.asarray(PROFILES[args.sensor].elevations_deg)
     src = Path(args.input).expanduser().resolve()
     if not src.exists():
         raise FileNotFoundError(f"INPUT {src}: not found")
@@ -560,15 +563,26 @@ def _cmd_world_stats(args: argparse.Namespace) -> int:
 
 
 def _cmd_frame(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from .lidar.sensors import apply_profile, sensor_profile
     from .report import write_frame_report
 
     frame, calib, hist, what, seq_name = _load_recording(args)
+    profile, chosen = sensor_profile(args.sensor, frame.points)
+    points, note = apply_profile(frame.points, profile)
+    if note is not None:
+        frame = replace(frame, points=points)
+        hist = None if hist is None else [replace(f, points=apply_profile(f.points, profile)[0])
+                                          for f in hist]
+    sensor = {**profile.to_dict(), "chosen": chosen, "note": note}
     rec = write_frame_report(frame, calib, args.out, _method_params(args),
                              checkpoint=args.checkpoint, history_frames=hist, source=what,
-                             overwrite=args.overwrite, sequence=seq_name)
+                             overwrite=args.overwrite, sequence=seq_name, sensor=sensor)
     d = rec["diagnostics"]
     t = rec["timings_ms"]
     print(f"input      {what}: {rec['points']} points")
+    print(f"sensor     {profile.label}, {chosen}" + (f"; {note}" if note else ""))
     print(f"found      {rec['segments']} segments, {rec['obstacle_points']} obstacle points; "
           f"road estimate {rec['road_points']} points")
 
@@ -793,6 +807,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "or from the elevation table")
     sp.add_argument("--checkpoint", default=None, help="a model.pt from train: also the "
                     "segmentation, with the input kind it was trained on")
+    from .lidar.sensors import SENSOR_CHOICES
+
+    sp.add_argument("--sensor", default="auto", choices=SENSOR_CHOICES,
+                    help="sensor profile (default auto: from the data's ring count, 16 a "
+                    "VLP-16, 64 an HDL-64E, else generic); hdl64-as-vlp16 keeps the rings "
+                    "nearest a VLP-16's; a named sensor's table recovers rings from "
+                    "elevation unless --elevations says otherwise")
     sp.add_argument("--overwrite", action="store_true")
     method_flags(sp)
     sp.set_defaults(func=_cmd_frame)

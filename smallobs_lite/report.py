@@ -187,7 +187,8 @@ def detected_obstacles(classes: np.ndarray, p_obstacle: np.ndarray, points: np.n
 
 def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None, *,
                        checkpoint=None, history_frames=None, source: str = "",
-                       overwrite: bool = False, sequence: str | None = None) -> dict:
+                       overwrite: bool = False, sequence: str | None = None,
+                       sensor: dict | None = None) -> dict:
     """Run the method on ``frame`` and write the report folder ``out_dir``.
 
     Parameters
@@ -202,6 +203,8 @@ def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None
     overwrite : replace an existing ``out_dir``.
     sequence : the name of the sequence the frame belongs to, if any (a run's refined
         extrinsics are per sequence).
+    sensor : the sensor profile the points were run with
+        (:func:`smallobs_lite.lidar.sensors.sensor_profile`, as a dict; kept in frame.json).
 
     Returns the frame.json dict.
     """
@@ -213,7 +216,7 @@ def write_frame_report(frame, calib, out_dir, params: MethodParams | None = None
     if out.exists() and not overwrite:
         raise FileExistsError(f"--out {out}: exists (pass --overwrite to replace it)")
     res = run_frame(frame, calib, params)
-    record = {"source": source, **res.summary()}
+    record = {"source": source, **({"sensor": sensor} if sensor else {}), **res.summary()}
     images, raw = {}, {}
     if calib is not None:
         img = frame.image

@@ -16,6 +16,7 @@ import smallobs_lite as sol
 from smallobs_lite.cli import main
 from smallobs_lite.cpu import narrowed_dispatch_env
 from smallobs_lite.data import (
+    HDL64E_ELEVATIONS_DEG,
     T_CAM_LIDAR_AXES,
     VLP16_ELEVATIONS_DEG,
     Calibration,
@@ -270,6 +271,49 @@ def test_kitti_calib_needs_the_image_size(tmp_path):
 # ------------------------------------------------------------------------- frame command
 
 
+def test_sensor_profiles_on_the_hdl64_fixture():
+    """The paper's VLP-16 values on 64 rings and on 16 emulated: no point off the boxes
+    flagged on the fixture's road, walls and parked cars, and the boxes still found."""
+    from smallobs_lite.lidar.sensors import apply_profile, sensor_profile
+
+    found = {"hdl64": 0, "hdl64-as-vlp16": 0}
+    for seed in (0, 3):
+        xyzr, _, _, on_box = hdl64_scan(seed=seed, boxes=True)
+        pts = read_kitti_velodyne_array(xyzr)
+        auto, why = sensor_profile("auto", pts)
+        assert auto.name == "hdl64" and "64 rings" in why
+        for name in found:
+            prof, _ = sensor_profile(name, pts)
+            run, note = apply_profile(pts, prof)
+            keep = np.ones(len(pts), bool) if note is None else np.isin(
+                pts[:, 4], prof.kept_rings())
+            m = sol.run_frame(run).obstacle_mask
+            assert len(m) == keep.sum()
+            assert not (m & ~on_box[keep]).any(), (seed, name)
+            found[name] += int((m & on_box[keep]).sum())
+    assert found["hdl64"] > 20 and found["hdl64-as-vlp16"] > 0, found
+    prof, _ = sensor_profile("hdl64-as-vlp16", pts)
+    run, note = apply_profile(pts, prof)
+    assert len(np.unique(run[:, 4])) == 9 and "kept 9 of 64 rings" in note
+    with pytest.warns(UserWarning, match="9 of the 16 target rings"):
+        table = rings_closest_to(HDL64E_ELEVATIONS_DEG, VLP16_ELEVATIONS_DEG)
+    assert prof.kept_rings().tolist() == table.tolist()
+    assert sensor_profile("hdl64", pts)[0].kept_rings() is None
+    with pytest.raises(ValueError, match="--sensor vlp16.*has 16 rings but the scan has 64"):
+        sensor_profile("vlp16", pts)
+    with pytest.raises(ValueError, match="--sensor: expected one of"):
+        sensor_profile("hdl32", pts)
+    g, why = sensor_profile("auto", pts[pts[:, 4] < 32])
+    assert g.name == "generic" and g.rings == 32 and g.elevations_deg is None
+
+
+def read_kitti_velodyne_array(xyzr) -> np.ndarray:
+    """(N, 5) points of a fixture scan with rings from its scan order."""
+    ring, why = rings_from_scan_order(xyzr)
+    assert why is None
+    return np.column_stack([xyzr, ring]).astype(np.float32)
+
+
 def test_frame_command_on_a_pcd_and_a_kitti_fixture(tmp_path, capsys):
     seq = sample_sequence("test", 0)
     k = max(seq.indices, key=lambda i: sol.run_frame(seq.read_points(i)).obstacle_mask.sum())
@@ -290,9 +334,22 @@ def test_frame_command_on_a_pcd_and_a_kitti_fixture(tmp_path, capsys):
     xyzr, truth, _ = hdl64_scan(seed=4)
     kbin = write_kitti_bin(tmp_path / "kitti" / "000000.bin", xyzr)
     out2 = tmp_path / "report_kitti"
+    capsys.readouterr()
     assert main(["frame", str(kbin), "--out", str(out2), "--sigma", "7"]) == 0
+    assert "sensor     Velodyne HDL-64E (KITTI), chosen from the data's 64 rings" in (
+        capsys.readouterr().out)
     rec2 = json.loads((out2 / "frame.json").read_text())
     assert rec2["points"] == len(truth) and rec2["params"]["confidence"]["sigma"] == 7.0
+    assert rec2["sensor"]["name"] == "hdl64" and rec2["sensor"]["note"] is None
+    out4 = tmp_path / "report_emulated"
+    assert main(["frame", str(kbin), "--sensor", "hdl64-as-vlp16", "--out", str(out4)]) == 0
+    rec4 = json.loads((out4 / "frame.json").read_text())
+    assert rec4["sensor"]["emulate_vlp16"] and "kept 9 of 64 rings" in rec4["sensor"]["note"]
+    assert rec4["points"] < len(truth) / 5
+    assert main(["frame", str(kbin), "--sensor", "vlp16", "--out",
+                 str(tmp_path / "refused")]) == 2
+    assert "has 16 rings but the scan has 64" in capsys.readouterr().err
+    assert not (tmp_path / "refused").exists()
     assert rec2["diagnostics"]["sensor_height_m"] == pytest.approx(1.73, abs=0.05)
     root = export_kitti_frame(fr, seq.calibration, tmp_path / "kitti_frame")
     out3 = tmp_path / "report_kitti_frame"
