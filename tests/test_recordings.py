@@ -414,7 +414,8 @@ def test_frame_command_runs_every_reference_model_on_every_input_kind(tmp_path, 
             continue
         assert rc == 0, err
         rec = json.loads((out / "frame.json").read_text())["segmentation"]
-        assert rec["input"] == config and (out / "segmentation.png").is_file()
+        assert rec["input"] == config and {p.name for p in out.iterdir()} == {
+            "overlay.png", "confidence.png", "segmentation.png", "classes.png", "frame.json"}
         assert rec["operating_point"] is None or 0 < rec["operating_point"]["threshold"] < 1
         if config != "rgb":
             assert "own calibration" in rec["maps_extrinsics"]
