@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import time
 import warnings
 
 import numpy as np
@@ -189,19 +190,36 @@ def bench_temporal(repeats: int = 3) -> dict[str, float]:
 
 def bench_widgets(updates: int = 12) -> dict[str, float]:
     """One slider update of the chapter-02 explorer at 1280x720: recompute, and recompute
-    plus redraw (draw the figure and encode the PNG the notebook shows)."""
+    plus redraw (the changed artists drawn over the saved rest of the figure, and the PNG
+    the notebook shows encoded: the default path); the same updates drawing the whole
+    figure each time (the baseline, in the same run); the first update after the ring
+    slider moves (the profile's axes change, so the whole figure is drawn)."""
     from .course.widgets import BreakpointExplorer
     from .data.paths import sample_sequence
 
     seq = sample_sequence("test", 0)
-    ex = BreakpointExplorer(seq.read_frame(seq.indices[10]), seq.calibration)
-    ex.update()
-    ex.timings = {"recompute": [], "redraw": []}
-    for v in np.linspace(0.2, 0.8, updates):
-        ex.update(d_th=float(v))
-    r = np.asarray(ex.timings["recompute"])
-    d = np.asarray(ex.timings["redraw"])
-    return {"recompute": float(np.median(r)), "recompute_redraw": float(np.median(r + d))}
+
+    def run(full: bool) -> tuple[np.ndarray, np.ndarray]:
+        ex = BreakpointExplorer(seq.read_frame(seq.indices[10]), seq.calibration)
+        if full:
+            ex._dynamic = lambda: None
+        ex.update()
+        ex.timings = {"recompute": [], "redraw": []}
+        for v in np.linspace(0.2, 0.8, updates):
+            ex.update(d_th=float(v))
+        r = np.asarray(ex.timings["recompute"])
+        d = np.asarray(ex.timings["redraw"])
+        ring = []
+        for k in (2, 3, 4, 5):
+            t0 = time.perf_counter()
+            ex.update(ring=k)
+            ring.append(time.perf_counter() - t0)
+        return r + d, r, np.asarray(ring)
+
+    blit, rec, ring = run(False)
+    full, _, _ = run(True)
+    return {"recompute": float(np.median(rec)), "recompute_redraw": float(np.median(blit)),
+            "full_redraw": float(np.median(full)), "ring_change": float(np.median(ring))}
 
 
 def bench_segmenter(frames: int = 20, repeats: int = 3,
@@ -326,7 +344,12 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         r = bench_widgets()
         print(f"chapter-02 sliders at 1280x720, {cores} cores, median of 12 updates:")
         print(f"  recompute           {r['recompute'] * 1e3:7.1f} ms")
-        print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms")
+        print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms (changed artists "
+              f"only; the default)")
+        print(f"  whole-figure redraw {r['full_redraw'] * 1e3:7.1f} ms (baseline, same run: "
+              f"{r['full_redraw'] / r['recompute_redraw']:.1f}x)")
+        print(f"  ring slider         {r['ring_change'] * 1e3:7.1f} ms (new axis limits: the "
+              "whole figure)")
         return 0
     if what == "segmenter":
         import torch

@@ -136,3 +136,32 @@ def test_map_overlay_zooms_onto_the_map_and_the_obstacles():
     assert ax.get_xlim() == (589.5, 659.5) and ax.get_ylim() == (325.5, 289.5)
     assert ax.images[1].get_array()[10, 10, 3] == 1.0  # opacity = confidence
     plt.close(fig)
+
+
+def test_an_update_draws_what_a_whole_redraw_draws_and_the_map_is_zoomed():
+    """Only the changed artists are drawn on an update (over a saved copy of the rest);
+    the image must be the whole figure's, pixel for pixel, after every kind of slider,
+    the ring (new axis limits) included. The map panel is zoomed onto the true obstacles."""
+    import cv2
+
+    from smallobs_lite.course.widgets import _figure_png
+
+    def decode(png):
+        return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+
+    ex = _explorer()
+    ex.update()
+    for change in ({"d_th": 0.25}, {"sigma": 9.0}, {"ring": 2}, {"max_span_deg": 3.0},
+                   {"extrinsics": "coarse"}):
+        got = decode(ex.update(**change))
+        fig = ex.figure()
+        for a in ex._dynamic():
+            a.set_animated(False)
+        whole = decode(_figure_png(fig))
+        for a in ex._dynamic():
+            a.set_animated(True)
+        assert np.array_equal(got, whole), change
+    x0, y0, x1, y1 = ex.map_zoom
+    ys, xs = np.nonzero(ex.frame.label >= 2)
+    assert x0 <= xs.min() and xs.max() <= x1 and y0 <= ys.min() and ys.max() <= y1
+    assert (x1 - x0 + 1) < ex.calib.width and "zoom" in ex._ax_c.get_title()

@@ -31,10 +31,15 @@ __all__ = ["BreakpointExplorer", "TemporalExplorer"]
 
 def _figure_png(fig) -> bytes:
     """Draw a figure on its Agg canvas and encode it as PNG with OpenCV (fast)."""
+    fig.canvas.draw()
+    return _canvas_png(fig.canvas)
+
+
+def _canvas_png(canvas) -> bytes:
+    """Encode what an Agg canvas holds now as PNG (OpenCV, light compression)."""
     import cv2
 
-    fig.canvas.draw()
-    rgba = np.asarray(fig.canvas.buffer_rgba())
+    rgba = np.asarray(canvas.buffer_rgba())
     ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
                            [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:  # pragma: no cover - OpenCV always encodes an RGB array
@@ -64,12 +69,43 @@ class _FigureWidget:
     def _init_display(self) -> None:
         self._fig = None
         self._image = None
+        self._background = None
+        self._background_key = None
         self.widget = None
         self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
 
+    def _dynamic(self) -> list | None:
+        """The artists a slider can change, in drawing order (None: redraw everything)."""
+        return None
+
+    def _static_key(self):
+        """What the rest of the figure depends on (e.g. axis limits): when it changes, the
+        whole figure is drawn again."""
+        return None
+
     def render_png(self) -> bytes:
-        """Draw the current figure and return it as PNG bytes."""
-        return _figure_png(self.figure())
+        """Draw the current figure and return it as PNG bytes.
+
+        Only the artists of :meth:`_dynamic` are drawn on an update, over a saved copy
+        of the rest (the images, axes, ticks and outlines: most of the drawing time);
+        the whole figure is drawn when :meth:`_static_key` changes.
+        """
+        fig = self.figure()
+        dyn = self._dynamic()
+        if dyn is None:
+            return _figure_png(fig)
+        canvas, key = fig.canvas, self._static_key()
+        if self._background is None or key != self._background_key:
+            for a in dyn:
+                a.set_animated(True)  # left out of canvas.draw(), drawn below
+            canvas.draw()
+            self._background = canvas.copy_from_bbox(fig.bbox)
+            self._background_key = key
+        else:
+            canvas.restore_region(self._background)
+        for a in dyn:
+            fig.draw_artist(a)
+        return _canvas_png(canvas)
 
     def update(self, **params) -> bytes:
         """Recompute, update the artists in place and redraw; returns the PNG bytes.
@@ -143,6 +179,9 @@ class BreakpointExplorer(_FigureWidget):
                  extrinsics=None):
         self.frame, self.calib = frame, calib
         self.points = frame.points
+        # azimuth [deg] and range [m] of every return, for the profile panel
+        self._az = np.degrees(np.arctan2(self.points[:, 1], self.points[:, 0]))
+        self._rng = np.linalg.norm(self.points[:, :3].astype(np.float64), axis=1)
         self.window = azimuth_window_deg
         self.base = params if params is not None else MethodParams()
         first = run_frame(frame, calib, self.base)
@@ -161,7 +200,37 @@ class BreakpointExplorer(_FigureWidget):
             rings = np.unique(seg.ring)
             ring = int(rings.min()) if rings.size else 3
         self.params["ring"] = int(ring)
+        self.map_zoom = self._map_zoom(first)
         self._init_display()
+
+    def _map_zoom(self, first) -> tuple[int, int, int, int]:
+        """(x0, y0, x1, y1) [px] of the map panel: around the true obstacles (label >= 2)
+        or, without a label, the obstacle points; at the image's aspect, at least a
+        quarter of its width, so that a map of sigma a few pixels is visible."""
+        W, H = self.calib.width, self.calib.height
+        lab = self.frame.label
+        if lab is not None and (np.asarray(lab) >= 2).any():
+            ys, xs = np.nonzero(np.asarray(lab) >= 2)
+        else:
+            pr = project(self.points[first.segments.mask], self.calib)
+            if not pr.valid.any():
+                return (0, 0, W - 1, H - 1)
+            xs, ys = pr.uv[pr.valid, 0], pr.uv[pr.valid, 1]
+        pad = 40
+        w = max(float(xs.max() - xs.min()) + 2 * pad, W / 4.0,
+                (float(ys.max() - ys.min()) + 2 * pad) * W / H)
+        w = min(w, float(W))
+        h = w * H / W
+        cx, cy = (xs.max() + xs.min()) / 2.0, (ys.max() + ys.min()) / 2.0
+        x0 = int(round(min(max(cx - w / 2, 0), W - w)))
+        y0 = int(round(min(max(cy - h / 2, 0), H - h)))
+        return (x0, y0, int(min(x0 + round(w), W) - 1), int(min(y0 + round(h), H) - 1))
+
+    def _map_view(self) -> np.ndarray:
+        """The map inside :attr:`map_zoom`, max-pooled to at most ~640 px wide."""
+        x0, y0, x1, y1 = self.map_zoom
+        crop = self.cmap[y0:y1 + 1, x0:x1 + 1]
+        return downscale_max(crop, self._map_step) if self._map_step > 1 else crop
 
     # ------------------------------------------------------------------ computation
     def lidar_params(self) -> LidarParams:
@@ -210,7 +279,10 @@ class BreakpointExplorer(_FigureWidget):
         ax_p.set_xlim(self.window[1], self.window[0])
         ax_p.set_xlabel("azimuth [deg] (positive = left)")
         ax_p.set_ylabel("range [m]")
-        ax_p.legend(loc="upper right", fontsize=8, ncol=4)
+        self._title_p = ax_p.set_title("", loc="left", fontsize=10)
+        # Above the axes, right of the title: off the data, so it is drawn once.
+        ax_p.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=4,
+                    borderaxespad=0.2, frameon=False)
         # Images are shown at half resolution (with full-resolution coordinates): the
         # figure renders about twice as fast and the screen shows no difference.
         extent = (-0.5, self.calib.width - 0.5, self.calib.height - 0.5, -0.5)
@@ -220,27 +292,48 @@ class BreakpointExplorer(_FigureWidget):
         ax_i.set_xlim(0, self.calib.width)
         ax_i.set_ylim(self.calib.height, 0)
         ax_i.axis("off")
-        # The map over the image with the obstacles outlined, as in chapter 03's figures:
-        # on black, a few anchors in 1280 x 720 pixels are invisible.
+        # The map over the image with the true obstacles outlined, as in chapter 03's
+        # figures, zoomed onto them: over the whole frame at this size, Gaussians of a
+        # few pixels are invisible.
         from .plotting import outline_obstacles, overlay_rgba
 
-        ax_c.imshow(self.frame.image[::2, ::2], extent=extent, interpolation="nearest")
-        self._im = ax_c.imshow(overlay_rgba(downscale_max(self.cmap, 2)), extent=extent,
+        x0, y0, x1, y1 = self.map_zoom
+        self._map_step = max(1, (x1 - x0 + 1) // 640)
+        st = self._map_step
+        zext = (x0 - 0.5, x0 - 0.5 + st * ((x1 - x0 + 1) // st),
+                y0 - 0.5 + st * ((y1 - y0 + 1) // st), y0 - 0.5)
+        ax_c.imshow(self.frame.image[y0:y1 + 1:st, x0:x1 + 1:st], extent=(
+            x0 - 0.5, x1 + 0.5, y1 + 0.5, y0 - 0.5), interpolation="nearest")
+        self._im = ax_c.imshow(overlay_rgba(self._map_view()), extent=zext,
                                interpolation="nearest")
+        self._outlines = None
         if self.frame.label is not None:
-            outline_obstacles(ax_c, self.frame.label, lw=0.8)
-        ax_c.set_xlim(0, self.calib.width)
-        ax_c.set_ylim(self.calib.height, 0)
+            self._outlines = outline_obstacles(ax_c, self.frame.label, zoom=self.map_zoom,
+                                               lw=1.0)
+        ax_c.set_xlim(x0 - 0.5, x1 + 0.5)
+        ax_c.set_ylim(y1 + 0.5, y0 - 0.5)
         ax_c.axis("off")
         self._ax_p, self._ax_i, self._ax_c = ax_p, ax_i, ax_c
         self._fig = fig
         self._update_artists()
         return fig
 
+    def _dynamic(self) -> list:
+        ax_p = self._ax_p
+        # in the order a full draw takes them (z-order): data, the frame over it, legend
+        out = [self._line, self._pts, self._neg, self._pos, self._seg,
+               *ax_p.spines.values(), self._title_p, self._scat,
+               self._ax_i.title, self._im]
+        if self._outlines is not None:
+            out.append(self._outlines)
+        return out + [self._ax_c.title]
+
+    def _static_key(self):
+        return tuple(self._ax_p.get_ylim())
+
     def _update_artists(self):
         p, seg = self.params, self.segments
-        az = np.degrees(np.arctan2(self.points[:, 1], self.points[:, 0]))
-        rng = np.linalg.norm(self.points[:, :3].astype(np.float64), axis=1)
+        az, rng = self._az, self._rng
         sel = (self.points[:, 4] == p["ring"]) & (az >= self.window[0]) & (az <= self.window[1])
         idx = np.nonzero(sel)[0]
         idx = idx[np.argsort(az[idx])]
@@ -258,17 +351,19 @@ class BreakpointExplorer(_FigureWidget):
             hi = float(min(rng[idx].max(), self.base.lidar.max_range))
             pad = max(0.5, 0.1 * (hi - lo))
             self._ax_p.set_ylim(max(0, lo - pad), hi + pad)
-        self._ax_p.set_title(
+        self._title_p.set_text(
             f"ring {p['ring']}   d_th {p['d_th']:.2f} m   theta {p['theta_deg']:.2f} deg   "
-            f"span < {p['max_span_deg']:.1f} deg   ->   {len(seg)} segments in the scan",
-            fontsize=10)
+            f"span < {p['max_span_deg']:.1f} deg   ->   {len(seg)} segments in the scan")
         self._scat.set_offsets(self.segment_uv if len(self.segment_uv) else np.zeros((0, 2)))
         self._ax_i.set_title(f"{len(self.segment_uv)} obstacle points in the image "
                              f"({p['extrinsics']} extrinsics)")
         from .plotting import overlay_rgba
 
-        self._im.set_data(overlay_rgba(downscale_max(self.cmap, 2)))
-        self._ax_c.set_title(f"confidence map, sigma {p['sigma']:.1f} px")
+        self._im.set_data(overlay_rgba(self._map_view()))
+        x0, y0, x1, y1 = self.map_zoom
+        what = "; cyan: true obstacles" if self._outlines is not None else ""
+        self._ax_c.set_title(f"confidence map, sigma {p['sigma']:.1f} px\n"
+                             f"zoom x {x0}-{x1}, y {y0}-{y1} px{what}", fontsize=10)
 
     def show(self):
         """The ipywidgets panel: sliders above the figure (an ``ipywidgets.Image``)."""
