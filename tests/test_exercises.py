@@ -328,6 +328,34 @@ def test_references_agree_with_the_package():
     b = (a * 0.5 + rng.normal(0, 20, a.shape)).astype(np.float32)
     cv = cv2.matchTemplate(a, b, cv2.TM_CCOEFF_NORMED)[0, 0]
     assert ex.ncc(a, b) == pytest.approx(float(cv), abs=1e-4)
+    # colour patches: OpenCV takes one mean per channel, and so does the reference
+    from smallobs_lite.course.exercises import ch04_temporal as ch04
+
+    a3 = ch04._COLOUR.astype(np.float32)
+    b3 = (a3 * np.array([1.0, 0.6, 1.4]) + np.array([10, 60, -5]) +
+          rng.normal(0, 20, a3.shape)).astype(np.float32)
+    cv3 = cv2.matchTemplate(a3, b3, cv2.TM_CCOEFF_NORMED)[0, 0]
+    assert ex.ncc(a3, b3) == pytest.approx(float(cv3), abs=1e-4)
+    assert abs(ch04._one_mean(a3, b3) - float(cv3)) > 0.01
+
+
+def test_the_ncc_checker_on_colour_patches():
+    """The textbook answer (one mean per channel) passes; one mean over all channels, the
+    mistake the chapter's text warns of, gets the message that names it."""
+    from smallobs_lite.course.exercises import ch04_temporal as ch04
+
+    def textbook(patch, template):
+        a = np.asarray(patch, float)
+        b = np.asarray(template, float)
+        a = a - a.mean(axis=(0, 1))
+        b = b - b.mean(axis=(0, 1))
+        den = np.sqrt((a ** 2).sum() * (b ** 2).sum())
+        return float((a * b).sum() / den) if den > 0 else float("nan")
+
+    assert ex.check_ncc(textbook).status == "correct"
+    r = ex.check_ncc(ch04._one_mean)
+    assert r.status == "wrong" and "one mean per channel" in r.message
+    assert "colour cast" in r.message
 
 
 # ------------------------------------------------------------------ student copy
@@ -454,3 +482,35 @@ def test_a_splat_cut_at_three_sigma_as_the_chapter_writes_it_passes():
         return np.where(m < np.exp(-0.5), 0, m).astype(np.float32)
 
     assert ex.check_gaussian_splat(too_narrow).status == "wrong"
+
+
+def test_the_idr_checker_names_the_papers_reading():
+    """An answer that implements the paper's sentence (the share of a predicted
+    component) is told that it is the paper's reading and which one the course asks for,
+    not that it counts one pixel."""
+    from scipy.ndimage import label as components
+
+    from smallobs_lite.course.exercises import ch07_metrics as ch07
+
+    def papers(pred, label, min_overlap=0.2):
+        four = [[0, 1, 0], [1, 1, 1], [0, 1, 0]]
+        inst, n = components(label == 2, structure=four)
+        if n == 0:
+            return float("nan")
+        comp, _ = components(pred == 2, structure=four)
+        hits = 0
+        for i in range(1, n + 1):
+            for c in set(comp[(inst == i) & (comp > 0)].tolist()):
+                if ((comp == c) & (inst == i)).sum() / (comp == c).sum() > min_overlap:
+                    hits += 1
+                    break
+        return hits / n
+
+    r = ex.check_instance_detection_rate(papers)
+    assert r.status == "wrong" and "paper's own wording" in r.message
+    assert "course's reading" in r.message and "one pixel" not in r.message.split(";")[0]
+    assert ch07._paper_reading(ch07._PRED_BLOB, ch07._LABEL_BLOB) == 0.0
+    assert ch07.instance_detection_rate(ch07._PRED_BLOB, ch07._LABEL_BLOB) == 1.0
+    # the one-pixel mistake still gets its own message
+    r = ex.check_instance_detection_rate(ch07._any_overlap)
+    assert r.status == "wrong" and "not one pixel" in r.message

@@ -15,11 +15,12 @@ __all__ = ["ncc", "accept_match",
 
 def ncc(patch, template):
     """Zero-mean normalised cross-correlation of two equal-size patches, in [-1, 1];
-    NaN when either is flat (no texture to match)."""
-    a = np.asarray(patch, dtype=np.float64).ravel()
-    b = np.asarray(template, dtype=np.float64).ravel()
-    a = a - a.mean()
-    b = b - b.mean()
+    NaN when either is flat (no texture to match). A colour patch (h, w, 3) has one mean
+    per channel, as OpenCV's TM_CCOEFF_NORMED."""
+    a = np.asarray(patch, dtype=np.float64)
+    b = np.asarray(template, dtype=np.float64)
+    a = a - a.mean(axis=(0, 1))
+    b = b - b.mean(axis=(0, 1))
     den = np.sqrt((a * a).sum() * (b * b).sum())
     return float((a * b).sum() / den) if den > 1e-12 else float("nan")
 
@@ -53,6 +54,14 @@ def check_accept_match(fn) -> CheckResult:
 def _no_mean(patch, template):
     a = np.asarray(patch, float).ravel()
     b = np.asarray(template, float).ravel()
+    den = np.sqrt((a * a).sum() * (b * b).sum())
+    return float((a * b).sum() / den) if den > 1e-12 else float("nan")
+
+
+def _one_mean(patch, template):
+    a = np.asarray(patch, float).ravel()
+    b = np.asarray(template, float).ravel()
+    a, b = a - a.mean(), b - b.mean()
     den = np.sqrt((a * a).sum() * (b * b).sum())
     return float((a * b).sum() / den) if den > 1e-12 else float("nan")
 
@@ -99,6 +108,10 @@ _PATCH = _rng.uniform(0, 255, (9, 9))
 _SCORES = _rng.uniform(-0.2, 0.6, (7, 9))
 _SCORES[2, 6] = 0.97
 _SCORES[5, 1] = np.nan
+_UNRELATED = _rng.uniform(0, 255, (9, 9))
+# A colour patch and the same patch under a colour cast (each channel its own offset).
+_COLOUR = _rng.uniform(0, 200, (9, 9, 3))
+_CAST = _COLOUR + np.array([10.0, 60.0, -5.0])
 
 
 # ----------------------------------------------------------------- registration
@@ -107,16 +120,22 @@ _SCORES[5, 1] = np.nan
 register(Exercise(
     "ncc", "04_temporal_matching", "(patch, template)",
     "Return the zero-mean normalised cross-correlation of two equal-size patches, a float "
-    "in [-1, 1]; return NaN when either patch is flat (no texture: the score is undefined).",
-    "Subtract each patch's mean, then divide the sum of products by the product of the two "
-    "norms; check the norms before dividing.",
+    "in [-1, 1]; return NaN when either patch is flat (no texture: the score is undefined). "
+    "Patches are grey (h, w) or colour (h, w, 3); a colour patch has one mean per channel, "
+    "as OpenCV's TM_CCOEFF_NORMED.",
+    "Subtract each patch's mean (per channel: .mean(axis=(0, 1))), then divide the sum of "
+    "products by the product of the two norms; check the norms before dividing.",
     ncc,
     [("a patch and itself", (_PATCH, _PATCH)),
      ("a brighter, higher-contrast copy", (_PATCH, 2.0 * _PATCH + 40.0)),
      ("an inverted copy", (_PATCH, 255.0 - _PATCH)),
      ("a flat template", (_PATCH, np.full((9, 9), 80.0))),
-     ("two unrelated patches", (_PATCH, _rng.uniform(0, 255, (9, 9))))],
+     ("two unrelated patches", (_PATCH, _UNRELATED)),
+     ("a colour patch under a colour cast (one offset per channel)", (_COLOUR, _CAST)),
+     ("two unrelated colour patches", (_COLOUR, _CAST[::-1, :, ::-1]))],
     [(_no_mean, "the means are not subtracted: a brighter copy does not score 1"),
+     (_one_mean, "a colour patch has one mean per channel (as OpenCV's TM_CCOEFF_NORMED), "
+                 "not one for all three: a colour cast must not lower the score"),
      (_flat_is_zero, "a flat patch gives NaN (undefined), not 0: otherwise it can pass as a "
                      "weak match")]))
 

@@ -51,6 +51,24 @@ def _any_overlap(pred, label, min_overlap=0.2):
     return instance_detection_rate(pred, label, min_overlap=1e-9)
 
 
+def _paper_reading(pred, label, min_overlap=0.2):
+    """The paper's wording: detected when more than min_overlap of the pixels of a
+    *predicted* obstacle component lie on the instance."""
+    from scipy.ndimage import label as components
+
+    four = [[0, 1, 0], [1, 1, 1], [0, 1, 0]]
+    ids, n = components(np.asarray(label) == 2, structure=four)
+    if n == 0:
+        return float("nan")
+    comp, m = components(np.asarray(pred) == 2, structure=four)
+    detected = 0
+    for i in range(1, n + 1):
+        on = comp[(ids == i) & (comp > 0)]
+        detected += any((on == c).sum() / (comp == c).sum() > min_overlap
+                        for c in np.unique(on))
+    return detected / n
+
+
 def _strict_overlap(pred, label, min_overlap=0.2):
     from scipy.ndimage import label as components
 
@@ -96,6 +114,13 @@ _PRED_EDGE[2:4, 2:4] = 2         # D: 4/20 = 20 % -> detected
 _PRED_EDGE[8:10, 20] = 2         # E: 2/10 = 20 % -> detected
 _PRED_EDGE[15, 5] = 2            # F: 1/10 -> missed
 
+#: A small obstacle wholly inside a large predicted blob: every pixel of the instance is
+#: predicted (detected), but only 9 of the blob's 100 pixels lie on it.
+_LABEL_BLOB = np.ones((20, 20), np.uint8)
+_LABEL_BLOB[8:11, 8:11] = 2      # instance I: 9 px
+_PRED_BLOB = np.ones_like(_LABEL_BLOB)
+_PRED_BLOB[5:15, 5:15] = 2       # a 100 px blob over it
+
 #: Two obstacles touching only at a corner: two 4-connected instances (one 8-connected).
 _LABEL_DIAG = np.ones((12, 12), np.uint8)
 _LABEL_DIAG[2:4, 2:4] = 2        # G: 4 px
@@ -123,8 +148,16 @@ register(Exercise(
      ("a frame without obstacles", (_PRED, np.ones_like(_LABEL))),
      ("instances with exactly min_overlap predicted (the boundary counts)",
       (_PRED_EDGE, _LABEL_EDGE)),
-     ("two obstacles touching at a corner", (_PRED_DIAG, _LABEL_DIAG))],
+     ("two obstacles touching at a corner", (_PRED_DIAG, _LABEL_DIAG)),
+     ("a small obstacle inside a large predicted blob", (_PRED_BLOB, _LABEL_BLOB))],
     [(_pixel_rate, "that is the pixel detection rate (PDR) of the frame: count instances"),
+     (_paper_reading, "that is the paper's own wording (Sec. IV: detected when more than "
+                      "20 % of the pixels of a *predicted* obstacle overlap the instance), "
+                      "a fair reading of it; this exercise asks for the course's reading, "
+                      "as the authors' evaluation code: at least min_overlap of the "
+                      "*instance's* pixels predicted (see 'Which 20 %?' in this chapter: a "
+                      "blob much larger than the obstacle still detects it, one pixel does "
+                      "not)"),
      (_any_overlap, "an instance needs at least min_overlap of its pixels predicted, not one "
                     "pixel"),
      (_strict_overlap, "uses > where the rule is >= (the boundary case counts)"),
