@@ -1,4 +1,4 @@
-"""Exercises with checkers for notebooks 02–07.
+"""Exercises with checkers for notebooks 01–07.
 
 Each exercise asks for one small function of the method. A notebook cell holds the
 learner's function (a stub raising ``NotImplementedError`` in the student copy), the next
@@ -22,6 +22,7 @@ The package, one module per job:
 ``core``               the ``Exercise`` record, the registry ``EXERCISES`` and its
                        ``register``; ``check``, ``hint``, ``solution``, ``stub``,
                        ``exercise_names``
+``ch01_data``          ``farthest_hit``
 ``ch02_breakpoints``   ``predict_range``, ``gradient_signs``
 ``ch03_maps``          ``gaussian_splat``, ``project_pinhole``
 ``ch04_temporal``      ``ncc``, ``accept_match``
@@ -31,17 +32,19 @@ The package, one module per job:
 ``student``            ``student_notebook``, ``student_copy``
 
 A chapter module holds its exercises' reference solutions, typical mistakes and test
-cases, registers them (importing this package imports the chapters in order, 02 to 07)
+cases, registers them (importing this package imports the chapters in order, 01 to 07)
 and defines one explicit ``check_<name>`` function per exercise. A new exercise needs
 its ``register(Exercise(...))`` call and its ``check_<name>`` in the chapter module, and
 the checker listed below and in ``__all__``.
 
-Explained in the exercise sections of notebooks 02–07 (see ``notebooks/README.md``).
+Explained in the exercise sections of notebooks 01–07 (see ``notebooks/README.md``).
 """
 
 from __future__ import annotations
 
 # The chapters register their exercises on import: keep them in the notebooks' order.
+from .ch01_data import check_farthest_hit
+from .ch01_data import farthest_hit as farthest_hit
 from .ch02_breakpoints import _STEPS as _STEPS
 from .ch02_breakpoints import _box_profile as _box_profile
 from .ch02_breakpoints import _wall as _wall
@@ -85,6 +88,7 @@ from .student import student_copy, student_notebook
 __all__ = [
     "EXERCISES", "CheckResult", "check", "hint", "solution", "stub", "exercise_names",
     "student_notebook", "student_copy",
+    "check_farthest_hit",
     "check_predict_range", "check_gradient_signs",
     "check_gaussian_splat", "check_project_pinhole",
     "check_ncc", "check_accept_match",
