@@ -234,6 +234,11 @@ def plot_ring_profile(points: np.ndarray, ring: int, azimuth_range_deg=(-30.0, 3
     else:
         lab = np.asarray(point_labels)[idx]
         ax.scatter(az, rng, c=LABEL_COLOURS[lab], s=10, edgecolors="k", linewidths=0.2)
+        # one legend entry per class present, named as in LABEL_NAMES
+        for v in np.unique(lab):
+            ax.scatter([], [], color=LABEL_COLOURS[v], s=18, edgecolors="k", linewidths=0.2,
+                       label=LABEL_NAMES[v] if v < len(LABEL_NAMES) else f"class {v}")
+        ax.legend(loc="lower right", fontsize=8, ncol=4, title="point label", title_fontsize=8)
     ax.invert_xaxis()  # left of the vehicle (positive azimuth) on the left
     ax.set_xlabel("azimuth [deg] (positive = left)")
     ax.set_ylabel("range [m]")
