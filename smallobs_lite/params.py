@@ -199,9 +199,10 @@ class LidarParams(Params):
     max_width_m: float | None = _f(None, "m", "also a small obstacle when its width (range "
                                    "x spread) is below this, whatever its spread: near the "
                                    "car a 30 cm obstacle spans more than 2 deg; None: the "
-                                   "paper's rule alone (0.6 m flagged 0.31 instead of 0.30 "
+                                   "paper's rule alone (0.6 m flagged 0.34 instead of 0.33 "
                                    "of the hittable 0-10 m obstacles of the course's "
-                                   "training split: no gain, so off)")
+                                   "training split, tests/bench/detector_recall.py: no "
+                                   "gain, so off)")
     road_start: str = _f("widest", "", "ground road estimate per ring: the widest asphalt "
                          "run within max_azimuth_deg (widest; finds the road off the forward "
                          "axis on bends, where the paper is silent) or the run walked from "

@@ -20,11 +20,13 @@ from smallobs_lite.lidar.segments import obstacle_segments
 from smallobs_lite.params import LidarParams
 from smallobs_lite.synth.course import course_data
 
+# Each row states every field it sets: the package's default road start is "widest", so
+# the paper's row must ask for "ahead" itself.
 VARIANTS = {
-    "paper (2 deg, ahead)": {},
-    "+ width <= 0.6 m": {"max_width_m": 0.6},
+    "paper (2 deg, ahead)": {"road_start": "ahead"},
+    "+ width <= 0.6 m": {"road_start": "ahead", "max_width_m": 0.6},
     "+ widest road start": {"road_start": "widest"},
-    "+ both": {"max_width_m": 0.6, "road_start": "widest"},
+    "+ both": {"road_start": "widest", "max_width_m": 0.6},
 }
 
 
