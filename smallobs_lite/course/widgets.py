@@ -566,19 +566,42 @@ class TemporalExplorer(_FigureWidget):
         self._update_artists()
         return fig
 
+    #: Where else a score label may go [points from the marker] when its kind's place is
+    #: taken by another label.
+    _TEXT_ALSO = ((8, 6), (8, -13), (-30, 6), (-30, -13), (8, 19), (8, -26), (-30, 19),
+                  (-30, -26))
+    #: A label's size [points] at fontsize 7 with its box, for telling overlaps.
+    _TEXT_SIZE = (24.0, 11.0)
+
+    def _label_offset(self, xy_px, preferred, placed: list) -> tuple[int, int]:
+        """The first offset (the kind's own, then :attr:`_TEXT_ALSO`) whose label box
+        overlaps no label placed before; the box is appended to ``placed``."""
+        scale = self._fig.dpi / 72.0  # points -> display pixels
+        w, h = self._TEXT_SIZE[0] * scale, self._TEXT_SIZE[1] * scale
+        for dx, dy in (preferred, *self._TEXT_ALSO):
+            x0, y0 = xy_px[0] + dx * scale, xy_px[1] + dy * scale
+            if all(abs(x0 - px) >= w or abs(y0 - py) >= h for px, py in placed):
+                placed.append((x0, y0))
+                return dx, dy
+        placed.append((xy_px[0] + preferred[0] * scale, xy_px[1] + preferred[1] * scale))
+        return preferred
+
     def _update_artists(self):
         from .plotting import overlay_rgba
 
         for t in self._texts:
             t.remove()
         self._texts = []
+        placed: list[tuple[float, float]] = []  # label corners in display pixels
+        to_px = self._ax_i.transData.transform
         for r, sc in self._markers.items():
             ms = [m for m in self.matches if m["reason"] == r and m["match"] is not None]
             sc.set_offsets(np.array([m["match"] for m in ms], dtype=np.float64).reshape(-1, 2))
             for m in ms:
                 if m["score"] is not None:
+                    at = self._label_offset(to_px(m["match"]), self._TEXT_AT[r], placed)
                     self._texts.append(self._ax_i.annotate(
-                        f"{m['score']:.2f}", m["match"], xytext=self._TEXT_AT[r],
+                        f"{m['score']:.2f}", m["match"], xytext=at,
                         textcoords="offset points", fontsize=7, color="white",
                         bbox=dict(boxstyle="round,pad=0.15", fc="black", alpha=0.5,
                                   lw=0)))

@@ -153,7 +153,8 @@ def calibration_frames(cfg: dict, checkpoint=None) -> dict[str, list[int]]:
 def reference_checkpoint(config: str = "rgb+cm+tp"):
     """The path of the committed reference checkpoint of a Table-1 configuration
     (``rgb``, ``rgb+cm`` or ``rgb+cm+tp``), trained with the package's recipe by
-    ``python -m smallobs_lite ablate --seeds 3`` (seed 0), with its validation curve
+    ``python -m smallobs_lite ablate --seeds 2 --table1-seeds 5 --threads 2`` (seed 0), with
+    its validation curve
     beside it (``<config>.curves.json``).
 
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
@@ -166,5 +167,6 @@ def reference_checkpoint(config: str = "rgb+cm+tp"):
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no reference checkpoint (they live in the "
                                 "repository's results/checkpoints/; run `python -m "
-                                "smallobs_lite ablate --seeds 3` to make them)")
+                                "smallobs_lite ablate --seeds 2 --table1-seeds 5 "
+                                "--threads 2` to make them)")
     return path
