@@ -113,17 +113,20 @@ def inputs_of(cfg: dict, source: str = "checkpoint") -> dict:
 
 
 def rebuild_inputs(sequences, cfg: dict, source: str = "checkpoint",
-                   progress: bool = False, own_calibration: bool = False) -> SegmentationSet:
+                   progress: bool = False, own_calibration: bool = False,
+                   full_labels: bool = False) -> SegmentationSet:
     """The inputs of ``sequences`` built exactly as the run ``cfg`` was trained.
 
     ``own_calibration=True`` builds the maps with each sequence's own ``calib.json``
     instead of the run's extrinsics choice: for recordings the run never saw (your own
-    data, chapter 08), whose refined extrinsics it cannot hold.
+    data, chapter 08), whose refined extrinsics it cannot hold. ``full_labels=True``
+    also keeps the full-resolution labels (to choose an operating point on the set).
     """
     kw = inputs_of(cfg, source)
     if own_calibration:
         kw["extrinsics"] = None
-    return build_set(sequences, kw.pop("input"), kw.pop("params"), progress=progress, **kw)
+    return build_set(sequences, kw.pop("input"), kw.pop("params"), progress=progress,
+                     full_labels=full_labels, **kw)
 
 
 def calibration_frames(cfg: dict, checkpoint=None) -> dict[str, list[int]]:
