@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import time
 from pathlib import Path
 
@@ -25,6 +26,9 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 #: cores, 06 ran for more than 12 min; on one thread it took 187 s (training cell 111 s)
 #: beside that job and 158 s idle. 06 gets 600 s for the notebook.
 LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 600}
+#: A code cell that draws: it shows a figure, calls a plotting helper of the package or
+#: draws an image (a widget cell shows a widget instead, and is not one).
+DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 CELL_TIMEOUT_S = 300
 
 
@@ -50,7 +54,10 @@ def test_committed_without_outputs(path):
 @pytest.mark.notebook
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_runs(path, tmp_path, monkeypatch):
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    """Top to bottom in a fresh kernel with the inline backend, as JupyterLab runs it:
+    every cell that draws must leave an image (a figure that raised, was closed or went to
+    another backend shows nothing to the learner)."""
+    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=CELL_TIMEOUT_S,
                             kernel_name="python3",
@@ -65,6 +72,10 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
               if o.get("output_type") == "error"]
     assert not errors
     assert os.getcwd() != str(tmp_path)  # the kernel, not pytest, ran in tmp_path
+    blank = [i for i, c in enumerate(nb.cells) if c.cell_type == "code"
+             and DRAWS.search(c.source)
+             and not any("image/png" in o.get("data", {}) for o in c.get("outputs", []))]
+    assert not blank, f"{path.name}: cells {blank} draw but show no image"
     for c in nb.cells:  # the teacher copy holds the solutions: every checker says correct
         if c.cell_type == "code" and c.source.startswith("check_"):
             text = "".join(o.get("data", {}).get("text/plain", "") for o in c.outputs)
