@@ -325,24 +325,46 @@ def training_curves(history: dict, figsize=(12, 3.6)):
     return fig
 
 
+def _dilation_px(shape) -> int:
+    """Odd kernel size [px] that makes a map's anchors visible at a grid panel's size."""
+    return max(3, 2 * int(round(shape[1] / 160)) + 1)
+
+
 def prediction_grid(images, maps, preds, labels, titles=None, figsize=None):
     """The paper's qualitative figure: one row per frame with image, confidence map,
     prediction and ground truth (3-class colours). A map or label may be None.
 
+    The map is drawn over the dimmed image, grey-dilated for display (a Gaussian of a few
+    pixels is a speck at the panel's size; the kernel is in the column title), with the
+    true obstacles outlined (cyan) where the label is given.
+
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
     """
+    import cv2
+
     plt = _plt()
     n = len(images)
     fig, axes = plt.subplots(n, 4, figsize=figsize or (16, 2.6 * n), squeeze=False)
+    kernel = next((_dilation_px(np.shape(m)) for m in maps if m is not None), 3)
     for r in range(n):
         gt = None if labels[r] is None else CLASS_COLOURS[np.minimum(np.asarray(labels[r]), 2)]
-        cols = [(images[r], "image"), (maps[r], "confidence map"),
+        cols = [(images[r], "image"), (maps[r], f"confidence map (dilated {kernel} px)"),
                 (CLASS_COLOURS[np.asarray(preds[r])], "prediction"), (gt, "ground truth")]
         for c, (img, name) in enumerate(cols):
             ax = axes[r, c]
             if img is None:
                 ax.text(0.5, 0.5, "no map (RGB input)" if c == 1 else "no label",
                         ha="center", va="center", transform=ax.transAxes)
+            elif c == 1:
+                m = np.clip(np.asarray(img, np.float32), 0, 1)
+                h, w = m.shape
+                ax.imshow(0.35 * np.asarray(images[r], np.float32), extent=(-0.5, w - 0.5,
+                                                                           h - 0.5, -0.5))
+                ax.imshow(overlay_rgba(cv2.dilate(m, np.ones((kernel, kernel), np.uint8))))
+                if labels[r] is not None:
+                    outline_obstacles(ax, np.asarray(labels[r]), lw=0.6)
+                ax.set_xlim(-0.5, w - 0.5)
+                ax.set_ylim(h - 0.5, -0.5)
             elif np.ndim(img) == 2:
                 ax.imshow(img, cmap="magma", vmin=0, vmax=1)
             else:
