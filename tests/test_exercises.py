@@ -514,3 +514,19 @@ def test_the_idr_checker_names_the_papers_reading():
     # the one-pixel mistake still gets its own message
     r = ex.check_instance_detection_rate(ch07._any_overlap)
     assert r.status == "wrong" and "not one pixel" in r.message
+
+
+def test_farthest_hit_accepts_the_rings_as_the_hint_builds_them():
+    """The hint says np.unique of the ring column: an answer that returns that array (or a
+    list) is as right as one that returns a tuple."""
+    def with_array(points, lidar_labels, distances):
+        inst = np.asarray(lidar_labels)[:, 1].astype(int)
+        hit = [i for i in np.unique(inst[inst > 0]) if i in distances]
+        if not hit:
+            return None
+        far = max(hit, key=lambda i: distances[i])
+        return far, distances[far], np.unique(np.asarray(points)[inst == far, 4])
+
+    assert ex.check_farthest_hit(with_array).status == "correct"
+    r = ex.check_farthest_hit(lambda p, lab, d: None)
+    assert r.status == "wrong"

@@ -28,6 +28,8 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 600}
 #: A code cell that draws: it shows a figure, calls a plotting helper of the package or
 #: draws an image (a widget cell shows a widget instead, and is not one).
+#: What a drawn figure leaves: a matplotlib PNG, or plotly's figure (chapter 01's 3-D scan).
+FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json"}
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 CELL_TIMEOUT_S = 300
 
@@ -74,7 +76,7 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     assert os.getcwd() != str(tmp_path)  # the kernel, not pytest, ran in tmp_path
     blank = [i for i, c in enumerate(nb.cells) if c.cell_type == "code"
              and DRAWS.search(c.source)
-             and not any("image/png" in o.get("data", {}) for o in c.get("outputs", []))]
+             and not any(FIGURE_MIMES & set(o.get("data", {})) for o in c.get("outputs", []))]
     assert not blank, f"{path.name}: cells {blank} draw but show no image"
     for c in nb.cells:  # the teacher copy holds the solutions: every checker says correct
         if c.cell_type == "code" and c.source.startswith("check_"):

@@ -279,7 +279,7 @@ def test_sensor_profiles_on_the_hdl64_fixture():
     found = {"hdl64": 0, "hdl64-as-vlp16": 0}
     for seed in (0, 3):
         xyzr, _, _, on_box = hdl64_scan(seed=seed, boxes=True)
-        pts = read_kitti_velodyne_array(xyzr)
+        pts = scan_order_points(xyzr)
         auto, why = sensor_profile("auto", pts)
         assert auto.name == "hdl64" and "64 rings" in why
         for name in found:
@@ -305,9 +305,13 @@ def test_sensor_profiles_on_the_hdl64_fixture():
         sensor_profile("hdl32", pts)
     g, why = sensor_profile("auto", pts[pts[:, 4] < 32])
     assert g.name == "generic" and g.rings == 32 and g.elevations_deg is None
+    # a VLP-16 scan whose top ring saw only sky is still a VLP-16
+    v, why = sensor_profile("auto", pts[pts[:, 4] < 15])
+    assert v.name == "vlp16" and "15 rings" in why
+    assert sensor_profile("vlp16", pts[pts[:, 4] < 15])[0].name == "vlp16"
 
 
-def read_kitti_velodyne_array(xyzr) -> np.ndarray:
+def scan_order_points(xyzr) -> np.ndarray:
     """(N, 5) points of a fixture scan with rings from its scan order."""
     ring, why = rings_from_scan_order(xyzr)
     assert why is None

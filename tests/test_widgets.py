@@ -152,7 +152,7 @@ def test_an_update_draws_what_a_whole_redraw_draws_and_the_map_is_zoomed():
     ex = _explorer()
     ex.update()
     for change in ({"d_th": 0.25}, {"sigma": 9.0}, {"ring": 2}, {"max_span_deg": 3.0},
-                   {"extrinsics": "coarse"}):
+                   {"theta_deg": 0.25}, {"extrinsics": "coarse"}):
         got = decode(ex.update(**change))
         fig = ex.figure()
         for a in ex._dynamic():

@@ -336,7 +336,8 @@ def prediction_grid(images, maps, preds, labels, titles=None, figsize=None):
 
     The map is drawn over the dimmed image, grey-dilated for display (a Gaussian of a few
     pixels is a speck at the panel's size; the kernel is in the column title), with the
-    true obstacles outlined (cyan) where the label is given.
+    true obstacles outlined (cyan) where the label is given. Each row's image (float in
+    [0, 1] or uint8), map, prediction and label share one resolution.
 
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
     """
@@ -358,15 +359,15 @@ def prediction_grid(images, maps, preds, labels, titles=None, figsize=None):
             elif c == 1:
                 m = np.clip(np.asarray(img, np.float32), 0, 1)
                 h, w = m.shape
-                ax.imshow(0.35 * np.asarray(images[r], np.float32), extent=(-0.5, w - 0.5,
-                                                                           h - 0.5, -0.5))
+                im = np.asarray(images[r])
+                im = im / 255.0 if np.issubdtype(im.dtype, np.integer) else im
+                ax.imshow(0.35 * np.clip(im.astype(np.float32), 0, 1),
+                          extent=(-0.5, w - 0.5, h - 0.5, -0.5))
                 ax.imshow(overlay_rgba(cv2.dilate(m, np.ones((kernel, kernel), np.uint8))))
                 if labels[r] is not None:
                     outline_obstacles(ax, np.asarray(labels[r]), lw=0.6)
                 ax.set_xlim(-0.5, w - 0.5)
                 ax.set_ylim(h - 0.5, -0.5)
-            elif np.ndim(img) == 2:
-                ax.imshow(img, cmap="magma", vmin=0, vmax=1)
             else:
                 ax.imshow(img)
             if r == 0:

@@ -593,6 +593,7 @@ class TemporalExplorer(_FigureWidget):
             t.remove()
         self._texts = []
         placed: list[tuple[float, float]] = []  # label corners in display pixels
+        self._ax_i.apply_aspect()  # the equal-aspect box a draw would give, before one
         to_px = self._ax_i.transData.transform
         for r, sc in self._markers.items():
             ms = [m for m in self.matches if m["reason"] == r and m["match"] is not None]

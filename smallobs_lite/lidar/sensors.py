@@ -6,8 +6,8 @@ values are range steps and angles, not ring counts, so they carry over to a dens
 sensor: on the HDL-64E fixture (``smallobs_lite.synth.fixtures.hdl64_scan``, 64 lasers
 with a real unit's per-laser offsets, walls, parked cars and 20 boxes) the stage run
 with them flags no point off the boxes on any of five scans, with all 64 rings and with
-16 emulated (``python tests/bench/sensor_profiles.py``). What a profile fixes is what
-differs between sensors:
+the 9 VLP-16 rings that the HDL-64E covers (``python tests/bench/sensor_profiles.py``).
+What a profile fixes is what differs between sensors:
 
 * the ring count the data must have (a 64-ring file read as a VLP-16 is refused);
 * the elevation table that recovers rings for a file without a ring field;
@@ -15,8 +15,10 @@ differs between sensors:
   VLP-16's elevations (9 of 16 fall inside its field of view, +2 to -24.3 deg), to see
   the method with the paper's ring density on denser data.
 
-``auto`` chooses from the data's ring count: 16 is a VLP-16, 64 an HDL-64E, any other
-count the ``generic`` profile (the file's own rings, no table).
+``auto`` chooses from the data's ring count (the highest ring id + 1): 13 to 16 is a
+VLP-16 (its top rings can be empty under open sky), 49 to 64 an HDL-64E, any other count
+the ``generic`` profile (the file's own rings, no table). A named profile refuses a scan
+with more rings than its sensor has.
 
 Explained in ``notebooks/08_your_own_data.ipynb``.
 """
@@ -65,9 +67,11 @@ class SensorProfile:
             return rings_closest_to(self.elevations_deg, VLP16_ELEVATIONS_DEG)
 
     def to_dict(self) -> dict:
+        kept = self.kept_rings()
         return {"name": self.name, "label": self.label, "rings": self.rings,
                 "azimuth_step_deg": self.azimuth_step_deg,
-                "emulate_vlp16": self.emulate_vlp16}
+                "emulate_vlp16": self.emulate_vlp16,
+                "kept_rings": None if kept is None else kept.tolist()}
 
 
 #: The profiles by name. Azimuth steps: VLP-16 0.2 deg at 10 Hz (its manual); HDL-64E
@@ -125,13 +129,13 @@ def sensor_profile(name: str = "auto", points=None) -> tuple[SensorProfile, str]
         if n is None:
             raise ValueError(f"sensor_profile({name!r}): give the scan's points to count "
                              "its rings")
-        if name == "auto" and n in (16, 64):
-            prof = PROFILES["vlp16" if n == 16 else "hdl64"]
+        if name == "auto" and (12 < n <= 16 or 48 < n <= 64):
+            prof = PROFILES["vlp16" if n <= 16 else "hdl64"]
             return prof, f"chosen from the data's {n} rings"
         return _generic(n), (f"chosen from the data's {n} rings" if name == "auto"
                              else "--sensor generic")
     prof = PROFILES[name]
-    if n is not None and n != prof.rings:
+    if n is not None and n > prof.rings:
         hint = (" (--sensor hdl64-as-vlp16 keeps the rings nearest a VLP-16's)"
                 if n == 64 and name == "vlp16" else "")
         raise ValueError(f"--sensor {name}: the {prof.label} has {prof.rings} rings but "

@@ -20,7 +20,7 @@ def farthest_hit(points, lidar_labels, distances):
     points (N, 5) x, y, z, intensity, ring; lidar_labels (N, 2) each point's class and
     obstacle instance id (0: no obstacle); distances: {instance id: distance [m]} of the
     obstacles in view. Returns (instance id, distance, tuple of the rings that hit it,
-    ascending), or None when no point hits an obstacle."""
+    ascending; any sequence of ints), or None when no point hits an obstacle."""
     inst = np.asarray(lidar_labels)[:, 1].astype(int)
     hit = sorted(set(inst[inst > 0].tolist()) & set(distances))
     if not hit:
@@ -69,6 +69,21 @@ def _rings_of_every_obstacle(points, lidar_labels, distances):
     return r[0], r[1], tuple(rings.tolist())
 
 
+def _same_hit(got, expected, rtol, atol) -> bool:
+    """None against None; else the same instance, distance and rings, the rings as any
+    sequence of ints (a tuple, a list or the array np.unique returns)."""
+    if got is None or expected is None:
+        return got is None and expected is None
+    try:
+        inst, dist, rings = got
+        rings = tuple(int(r) for r in np.asarray(rings).ravel())
+    except (TypeError, ValueError):
+        return False
+    return (int(inst) == expected[0] and bool(np.isclose(dist, expected[1], rtol=rtol,
+                                                          atol=atol))
+            and rings == tuple(expected[2]))
+
+
 # ----------------------------------------------------------------- test cases
 
 
@@ -110,4 +125,5 @@ register(Exercise(
                          "farthest one that a LiDAR point hits"),
      (_nearest_hit, "that is the nearest obstacle hit, not the farthest"),
      (_rings_of_every_obstacle, "those are the rings of every obstacle point; give the "
-                                "rings of the farthest obstacle's points only")]))
+                                "rings of the farthest obstacle's points only")],
+    compare=_same_hit))
