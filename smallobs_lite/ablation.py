@@ -571,17 +571,30 @@ SUBSETS = {
 }
 
 
-def _detections(record: dict, config: str, threshold=None) -> np.ndarray | None:
+def _detections(record: dict, config: str, threshold=None,
+                seeds=None) -> np.ndarray | None:
     """(seeds, instances) detections of a row at its operating point, or at ``threshold``
-    per seed (a list, one threshold each) from the curve's stored detections."""
+    per seed (a list, one threshold each) from the curve's stored detections; ``seeds``:
+    only the runs of these seeds, in this order."""
     runs = record["results"][config]["runs"]
     if not runs or "instance_detected" not in runs[0]:
         return None
-    if threshold is None:
-        return np.array([r["instance_detected"] for r in runs], dtype=np.float64)
-    n = len(runs[0]["instance_detected"])
-    return np.array([unpack_bits(r["detected_at"][f"{t:g}"], n) for r, t in
-                     zip(runs, threshold, strict=True)], dtype=np.float64)
+    if threshold is not None:
+        n = len(runs[0]["instance_detected"])
+        rows = [unpack_bits(r["detected_at"][f"{t:g}"], n) for r, t in
+                zip(runs, threshold, strict=True)]
+    else:
+        rows = [r["instance_detected"] for r in runs]
+    if seeds is not None:
+        by_seed = {r.get("seed", k): row for k, (r, row) in enumerate(zip(runs, rows,
+                                                                          strict=True))}
+        rows = [by_seed[sd] for sd in seeds]
+    return np.array(rows, dtype=np.float64)
+
+
+def _seeds(record: dict, config: str) -> list:
+    """The seeds of a row's runs (their positions for records without seed numbers)."""
+    return [r.get("seed", k) for k, r in enumerate(record["results"][config]["runs"])]
 
 
 def row_interval(record: dict, config: str, subset: str = "in range",
@@ -590,10 +603,10 @@ def row_interval(record: dict, config: str, subset: str = "in range",
     """IDR of a row (mean over its seeds) on the test instances of ``subset`` (a key of
     :data:`SUBSETS`), with a 95 % hierarchical bootstrap interval over seeds and physical
     obstacles (:func:`~smallobs_lite.evaluation.segmentation.bootstrap_seeds_obstacles`);
-    with ``minus``, the paired difference to another row (the same seeds and obstacles
-    resampled for both). ``threshold`` : one threshold per seed, to read the row on its
-    curve instead of at its operating point. Returns (estimate, low, high); NaN without
-    the records.
+    with ``minus``, the paired difference to another row over the seeds both rows trained
+    (the same seeds and obstacles resampled for both). ``threshold`` : one threshold per
+    seed, to read the row on its curve instead of at its operating point. Returns
+    (estimate, low, high); NaN without the records.
 
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
     """
@@ -603,8 +616,18 @@ def row_interval(record: dict, config: str, subset: str = "in range",
     inst = record.get("instances") or []
     if subset not in SUBSETS:
         raise ValueError(f"subset: expected one of {list(SUBSETS)}, got {subset!r}")
-    a = _detections(record, config, threshold)
-    b = _detections(record, minus) if minus else None
+    # A paired difference pairs the networks of one seed (they start from the same RGB
+    # network): only the seeds both rows trained, e.g. a Table 4 row's 2 of Table 1's 5.
+    common = None
+    if minus:
+        common = [sd for sd in _seeds(record, config) if sd in set(_seeds(record, minus))]
+        if not common:
+            return nan
+    a = _detections(record, config, threshold, seeds=common if threshold is None else None)
+    if threshold is not None and common is not None:
+        keep = [_seeds(record, config).index(sd) for sd in common]
+        a = a[keep]
+    b = _detections(record, minus, seeds=common) if minus else None
     if a is None or not inst or (minus and b is None) or inst[0].get("key") is None:
         return nan
     sel = np.array([bool(SUBSETS[subset][1](i)) for i in inst])
@@ -1077,6 +1100,11 @@ def format_tables(record: dict) -> str:
             continue
         if point:
             lines += [f"## {title}", ""] + _point_rows(res, rows) + [""]
+            counts = sorted({len(res[c]["runs"]) for _, c in rows})
+            if len(counts) > 1:
+                lines += [f"Rows here average {' or '.join(map(str, counts))} seeds: compare "
+                          "them by the paired differences below, taken over the seeds "
+                          "both rows trained.", ""]
             continue
         lines += [f"## {title}", "",
                   "| method | IDR | iFDR | PDR | mIoU | paper IDR / iFDR / PDR / mIoU |",

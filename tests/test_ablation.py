@@ -287,3 +287,28 @@ def test_operating_points_are_chosen_without_test_labels(tmp_path):
         assert ra["operating_point"] == rb["operating_point"]
         assert ra["best_iteration"] == rb["best_iteration"]
     assert a["instances"] and not b["instances"]  # the test labels did change
+
+
+def test_paired_differences_take_the_seeds_both_rows_trained():
+    """A Table 4 row has 2 seeds where Table 1's have 5: its difference to Image pairs
+    the networks of seeds 0 and 1 (it raised a broadcasting error)."""
+    rng = np.random.default_rng(0)
+    inst = [{"key": ["s", k % 7], "in_range": True, "covered": bool(k % 3 == 0),
+             "camouflaged": False} for k in range(40)]
+
+    def runs(n, p):
+        return [{"seed": sd, "instance_detected": (rng.random(40) < p).astype(int).tolist()}
+                for sd in range(n)]
+
+    record = {"instances": inst, "results": {"rgb": {"runs": runs(5, 0.3)},
+                                             "cm/ransac": {"runs": runs(2, 0.6)}}}
+    est, lo, hi = row_interval(record, "cm/ransac", minus="rgb")
+    a = np.array([r["instance_detected"] for r in record["results"]["cm/ransac"]["runs"]])
+    b = np.array([r["instance_detected"] for r in record["results"]["rgb"]["runs"][:2]])
+    assert est == pytest.approx((a - b).mean()) and lo <= est <= hi
+    # seeds are matched by number, not position
+    record["results"]["cm/ransac"]["runs"] = record["results"]["cm/ransac"]["runs"][::-1]
+    assert row_interval(record, "cm/ransac", minus="rgb")[0] == pytest.approx(est)
+    record["results"]["cm/ransac"]["runs"] = [dict(r, seed=r["seed"] + 10) for r in
+                                             record["results"]["cm/ransac"]["runs"]]
+    assert np.isnan(row_interval(record, "cm/ransac", minus="rgb")[0])
