@@ -857,6 +857,8 @@ def _command(s: dict) -> str:
     for key, flag in (("iters", "--iters"), ("eval_every", "--eval-every")):
         if t.get(key) != getattr(d.train, key):
             cmd += f" {flag} {t[key]}"
+    if t.get("threads", d.train.threads) != d.train.threads:  # another count, other networks
+        cmd += f" --threads {t['threads']}"
     if s.get("calibration", "per-sequence") != d.calibration:
         cmd += f" --calibration {s.get('calibration', 'per-sequence')}"
     for key, flag in (("calib_frames", "--calib-frames"), ("max_frames", "--max-frames")):
