@@ -28,8 +28,10 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 600}
 #: A code cell that draws: it shows a figure, calls a plotting helper of the package or
 #: draws an image (a widget cell shows a widget instead, and is not one).
-#: What a drawn figure leaves: a matplotlib PNG, or plotly's figure (chapter 01's 3-D scan).
-FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json"}
+#: What a drawn figure leaves: a matplotlib PNG, plotly's figure (chapter 01's 3-D scan), or
+#: a widget whose callback draws into it (chapter 05's slider: the figure is the widget's).
+FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json",
+                "application/vnd.jupyter.widget-view+json"}
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 CELL_TIMEOUT_S = 300
 
