@@ -41,23 +41,24 @@ def check_farthest_hit(fn) -> CheckResult:
 # ----------------------------------------------------------------- typical mistakes
 
 
-def _farthest_in_view(points, lidar_labels, distances):
-    if not distances:
+def _pick(points, lidar_labels, candidates, distances, best):
+    """(instance, distance, rings) of ``best`` (max or min by distance) of ``candidates``."""
+    if not candidates:
         return None
-    far = max(distances, key=lambda i: distances[i])
+    i = best(candidates, key=lambda k: distances[k])
     inst = np.asarray(lidar_labels)[:, 1].astype(int)
-    rings = np.unique(np.asarray(points)[inst == far, 4]).astype(int)
-    return far, float(distances[far]), tuple(rings.tolist())
+    rings = np.unique(np.asarray(points)[inst == i, 4]).astype(int)
+    return i, float(distances[i]), tuple(rings.tolist())
+
+
+def _farthest_in_view(points, lidar_labels, distances):
+    return _pick(points, lidar_labels, list(distances), distances, max)
 
 
 def _nearest_hit(points, lidar_labels, distances):
     inst = np.asarray(lidar_labels)[:, 1].astype(int)
     hit = sorted(set(inst[inst > 0].tolist()) & set(distances))
-    if not hit:
-        return None
-    near = min(hit, key=lambda i: distances[i])
-    rings = np.unique(np.asarray(points)[inst == near, 4]).astype(int)
-    return near, float(distances[near]), tuple(rings.tolist())
+    return _pick(points, lidar_labels, hit, distances, min)
 
 
 def _rings_of_every_obstacle(points, lidar_labels, distances):
