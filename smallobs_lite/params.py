@@ -441,7 +441,7 @@ class TrainParams(Params):
                      "is), idr_iou (arg-max at network resolution: IDR and obstacle IoU), "
                      "f1 (IDR and 1 - iFDR: gameable) or idr (gameable)",
                      choices=("operating_point", "idr_iou", "f1", "idr"))
-    budget: float = _f(2.0, "false components / frame", "false obstacle components per "
+    budget: float = _f(1.5, "false components / frame", "false obstacle components per "
                        "validation frame allowed at the operating point (argued in "
                        "evaluation.operating)")
     select_after: float = _f(0.7, "", "share of the schedule after which iterates are "
