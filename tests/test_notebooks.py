@@ -16,6 +16,8 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
+from .prose_numbers import unsourced_numbers
+
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 #: Wall-clock limit per notebook [s] on 2 cores; a chapter that needs longer must say
 #: why here (and cut its work for the suite, as numpy-tutorials do, not skip).
@@ -60,7 +62,8 @@ def test_committed_without_outputs(path):
 def test_notebook_runs(path, tmp_path, monkeypatch):
     """Top to bottom in a fresh kernel with the inline backend, as JupyterLab runs it:
     every cell that draws must leave an image (a figure that raised, was closed or went to
-    another backend shows nothing to the learner)."""
+    another backend shows nothing to the learner), and every number in the prose is one
+    of the run's or names its source."""
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=CELL_TIMEOUT_S,
@@ -84,6 +87,11 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
         if c.cell_type == "code" and c.source.startswith("check_"):
             text = "".join(o.get("data", {}).get("text/plain", "") for o in c.outputs)
             assert ": correct" in text, (path.name, c.source, text)
+    # Every number in the prose is in the run's output or names its source (the rule:
+    # tests/prose_numbers.py, notebooks/README.md "Numbers in the prose").
+    stray = unsourced_numbers(nb)
+    assert not stray, f"{path.name}: prose numbers that no output shows and no source " \
+        "names:\n" + "\n".join(f"  cell {i}: {q} in: {s[:160]}" for i, q, s in stray)
 
 
 SETUP_CELL = "import smallobs_lite as sol\n\nreport = sol.setup(seed=0)"
