@@ -346,7 +346,7 @@ class RefineParams(Params):
     # 5 steps = 10 cm / 0.5 deg: how far a coarse calibration may be off along a direction
     # the data cannot see (the accuracy bench starts up to 10 cm away). 1 step kept the
     # truth out of reach from such starts (held-out reprojection p90 3.25 px against 2.73;
-    # tests/bench/calibration_accuracy.py, chapter 05 section 10).
+    # tests/bench/calibration_accuracy.py, chapter 05, "Going further").
     weak_max: float | None = _f(5.0, "steps", "the correction moves at most this many "
                                 "0.1 deg / 2 cm steps along each weak direction (0: kept at "
                                 "T_init; None: unbounded)")
@@ -381,7 +381,7 @@ class RefineParams(Params):
                              "obstacle is this much closer than the second nearest")
     # A single return cannot be told from a false breakpoint: on 16 course sequences
     # (coarse start) 8 of the 18 one-point samples lay on no obstacle, 1 of the 70 larger
-    # ones (chapter 05 section 10).
+    # ones (chapter 05, "Going further").
     min_points: int = _f(2, "", "samples with fewer points are left out")
     # Course rig (1.75 m, 1 deg nose-down): beyond 25 m only the ring of -1 deg still descends
     # to the road, meeting it at 50 m at a grazing 2 deg. On the training and validation
@@ -389,7 +389,7 @@ class RefineParams(Params):
     # no obstacle, 2 of the 234 nearer than 30 m. Off by default: 35 m lowered the held-out
     # reprojection p90 of a fresh test set (seed 2) from 7.8 to 5.7 px, changed nothing on
     # train/val, and raised the sample data's pooled one from 1.9 to 5.7 px (22 -> 19
-    # samples; chapter 05 section 11).
+    # samples; chapter 05 section 8).
     max_range_m: float | None = _f(None, "m", "samples: detector points farther than this "
                                    "from the LiDAR are left out (None: all)")
 
