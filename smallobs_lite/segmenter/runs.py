@@ -156,7 +156,7 @@ def calibration_frames(cfg: dict, checkpoint=None) -> dict[str, list[int]]:
 def reference_checkpoint(config: str = "rgb+cm+tp"):
     """The path of the committed reference checkpoint of a Table-1 configuration
     (``rgb``, ``rgb+cm`` or ``rgb+cm+tp``), trained with the package's recipe by
-    ``python -m smallobs_lite ablate --seeds 2 --table1-seeds 5 --threads 2`` (seed 0), with
+    ``python -m smallobs_lite ablate --seeds 1 --table1-seeds 5 --threads 2`` (seed 0), with
     its validation curve
     beside it (``<config>.curves.json``).
 
@@ -170,6 +170,6 @@ def reference_checkpoint(config: str = "rgb+cm+tp"):
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no reference checkpoint (they live in the "
                                 "repository's results/checkpoints/; run `python -m "
-                                "smallobs_lite ablate --seeds 2 --table1-seeds 5 "
+                                "smallobs_lite ablate --seeds 1 --table1-seeds 5 "
                                 "--threads 2` to make them)")
     return path
