@@ -17,9 +17,10 @@ The rule (stated for authors in ``notebooks/README.md``, "Numbers in the prose")
   prose marks as approximate ("about", "around", "nearly", "roughly", "~", "≈") matches
   within 15 % of itself.
 * **A number from elsewhere names its source in its sentence**: the paper (or one of its
-  tables and figures), the dataset, a datasheet, a committed record (``results/…``),
-  another chapter (``chapter 03``), or, in a code span, a command (```python -m …```) or
-  a file of the repository (```tests/bench/….py```, ```results/ablation.md```).
+  tables and figures), the authors' code, the dataset, a datasheet, a committed record
+  (``results/…``), another chapter (``chapter 03``), or, in a code span, a command
+  (```python -m …```) or a file of the repository (```tests/bench/….py```,
+  ```results/ablation.md```).
   Such numbers are not checked here: the command or the record is where to check them.
 """
 
@@ -34,8 +35,8 @@ _NUMBER = re.compile(r"(?<![\w.\-/#§^])(\d{1,3}(?:,\d{3})+|\d+(?:\.\d+)?)(?![\w
 #: A number in an output or a code cell.
 _ANY_NUMBER = re.compile(r"\d[\d,]*(?:\.\d+)?(?:[eE]-?\d+)?")
 #: Words that name where a number comes from, when it is not the chapter's run.
-_SOURCE = re.compile(r"\bpaper\b|\bpaper's\b|\bTables? \d|\bFig(?:ure|\.)? ?\d|\bdataset\b|"
-                     r"\bdatasheet\b|results/|\bchapters? \d\d|\u27e8cmd\u27e9", re.I)
+_SOURCE = re.compile(r"\bpaper\b|\bpaper's\b|\bauthors'|\bTables? \d|\bFig(?:ure|\.)? ?\d|"
+                     r"\bdataset\b|\bdatasheet\b|results/|\bchapters? \d\d|\u27e8cmd\u27e9", re.I)
 _SENTENCE = re.compile(r"(?<=[.!?])\s+(?=[A-Z*(\u27e8])|\n\s*\n|\n\s*[-*] |\n\s*\d+\. ")
 
 

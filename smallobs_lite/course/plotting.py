@@ -153,8 +153,9 @@ def birds_eye(points: np.ndarray, point_labels: np.ndarray | None = None, extent
         lab = np.asarray(point_labels)[keep]
         ax.scatter(-P[keep, 1], P[keep, 0], c=LABEL_COLOURS[lab], s=size, linewidths=0)
         ob = lab >= 2
+        # Outlined in white: the background is near-black.
         ax.scatter(-P[keep, 1][ob], P[keep, 0][ob], c=LABEL_COLOURS[lab[ob]], s=12,
-                   edgecolors="k", linewidths=0.3, label="obstacle points")
+                   edgecolors="w", linewidths=0.4, label="obstacle points")
     if calib is not None:
         half = np.arctan2(calib.width / 2, calib.fx)
         for s in (-1, 1):
@@ -167,8 +168,10 @@ def birds_eye(points: np.ndarray, point_labels: np.ndarray | None = None, extent
                    label="off-road"),
             Line2D([], [], ls="", marker="o", ms=5, mfc=LABEL_COLOURS[1], mec="none",
                    label="road"),
-            Line2D([], [], ls="", marker="o", ms=6, mfc=LABEL_COLOURS[2], mec="k",
-                   label="small obstacle (outlined)")]
+            Line2D([], [], ls="", marker="o", ms=6, mfc="0.6", mec="w",
+                   label="small obstacle (its kind's colour, outlined)")]
+        if point_labels is not None and not ob.any():
+            handles = handles[:2]  # no obstacle point in view: no mark to explain
         if calib is not None:
             handles.append(Line2D([], [], ls="--", color="w", lw=0.8,
                                   label="camera field of view"))
@@ -776,15 +779,17 @@ def template_matching(template: np.ndarray, image: np.ndarray, searches, *,
     ax.imshow(np.asarray(image)[rs, cs], extent=extent, interpolation="nearest")
     if label is not None:
         outline_obstacles(ax, label, zoom)
-    for name, centre, radius, _, best, colour in searches:
+    for name, centre, radius, _, _best, colour in searches:
         ax.add_patch(plt.Rectangle((centre[0] - radius, centre[1] - radius), 2 * radius,
                                    2 * radius, fill=False, ec=colour, lw=1.5,
                                    label=f"search window, {name}"))
-        if best is not None:
-            ax.plot(*best, "+", color=colour, ms=12, mew=2)
+    # The truth is an open ring drawn first, so that a match on it stays visible inside.
     if truth_uv is not None:
-        ax.plot(*truth_uv, "X", color="red", mec="white", ms=9, mew=1.0,
+        ax.plot(*truth_uv, "o", mfc="none", mec="red", ms=16, mew=1.8,
                 label="obstacle (ground truth)")
+    for name, _, _, _, best, colour in searches:
+        if best is not None:
+            ax.plot(*best, "+", color=colour, ms=12, mew=2, label=f"best match, {name}")
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.tick_params(labelsize=7)
