@@ -703,7 +703,7 @@ def score_map(ax, scores: np.ndarray, centre, radius: int, half: int = TemporalP
     centre, radius : the search centre (col, row) [px] and half-width [px] given to
         ``match_template``; half : the template half-size [px] (41 px square: 20).
     truth_uv : optional (col, row) of the obstacle in the current frame (ground truth),
-        drawn as a red cross; best_uv : the best match, drawn as a magenta plus.
+        drawn as a red ring; best_uv : the best match, drawn as a magenta plus.
     threshold : optional acceptance score, drawn as a white contour (inside it the score
         reaches the threshold).
     colorbar : add a colorbar labelled with the score.
@@ -723,11 +723,12 @@ def score_map(ax, scores: np.ndarray, centre, radius: int, half: int = TemporalP
     if threshold is not None and np.nanmax(scores) >= threshold:
         ax.contour(np.arange(w) + c0 + half, np.arange(h) + r0 + half, scores,
                    levels=[threshold], colors="white", linewidths=1.0)
+    # The truth is an open ring drawn first, so that a match on it stays visible inside.
+    if truth_uv is not None:
+        ax.plot(*truth_uv, "o", mfc="none", mec="red", ms=16, mew=1.8,
+                label="obstacle (ground truth)")
     if best_uv is not None:
         ax.plot(*best_uv, "+", color="magenta", ms=13, mew=2.2, label="best match")
-    if truth_uv is not None:
-        ax.plot(*truth_uv, "X", color="red", mec="white", ms=10, mew=1.0,
-                label="obstacle (ground truth)")
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     ax.tick_params(labelsize=7)
