@@ -688,6 +688,12 @@ def map_overlay(ax, image: np.ndarray, cmap: np.ndarray, label: np.ndarray | Non
     return ax
 
 
+def _truth_ring(ax, uv) -> None:
+    """The obstacle's true position (col, row) as an open red ring: drawn before the
+    match markers, so that a match on it stays visible inside."""
+    ax.plot(*uv, "o", mfc="none", mec="red", ms=16, mew=1.8, label="obstacle (ground truth)")
+
+
 def score_map(ax, scores: np.ndarray, centre, radius: int, half: int = TemporalParams.half, *,
               truth_uv=None, best_uv=None, threshold: float | None = None,
               title: str | None = None, colorbar: bool = True):
@@ -723,10 +729,8 @@ def score_map(ax, scores: np.ndarray, centre, radius: int, half: int = TemporalP
     if threshold is not None and np.nanmax(scores) >= threshold:
         ax.contour(np.arange(w) + c0 + half, np.arange(h) + r0 + half, scores,
                    levels=[threshold], colors="white", linewidths=1.0)
-    # The truth is an open ring drawn first, so that a match on it stays visible inside.
     if truth_uv is not None:
-        ax.plot(*truth_uv, "o", mfc="none", mec="red", ms=16, mew=1.8,
-                label="obstacle (ground truth)")
+        _truth_ring(ax, truth_uv)
     if best_uv is not None:
         ax.plot(*best_uv, "+", color="magenta", ms=13, mew=2.2, label="best match")
     ax.set_xlim(extent[0], extent[1])
@@ -784,10 +788,8 @@ def template_matching(template: np.ndarray, image: np.ndarray, searches, *,
         ax.add_patch(plt.Rectangle((centre[0] - radius, centre[1] - radius), 2 * radius,
                                    2 * radius, fill=False, ec=colour, lw=1.5,
                                    label=f"search window, {name}"))
-    # The truth is an open ring drawn first, so that a match on it stays visible inside.
     if truth_uv is not None:
-        ax.plot(*truth_uv, "o", mfc="none", mec="red", ms=16, mew=1.8,
-                label="obstacle (ground truth)")
+        _truth_ring(ax, truth_uv)
     for name, _, _, _, best, colour in searches:
         if best is not None:
             ax.plot(*best, "+", color=colour, ms=12, mew=2, label=f"best match, {name}")
