@@ -312,3 +312,69 @@ def test_widest_road_run_finds_the_road_off_the_forward_axis():
     on = (az > 16) & (az < 39)
     assert widest[on].all() and not widest[np.abs(az) < 10].any()
     assert not ahead[on].any()
+
+
+def _widest_runs_loop(ok, rs, max_span):
+    """The per-ring loop the vectorised road estimate replaced (its reference)."""
+    out = np.zeros(rs.index.size, bool)
+    for r in range(rs.ring_ids.size):
+        s, e = rs.start[r], rs.end[r]
+        a_r = rs.azimuth[s:e]
+        pos = np.flatnonzero(ok[s:e])
+        if pos.size == 0:
+            continue
+        groups = np.split(pos, np.flatnonzero(np.diff(a_r[pos]) > max_span) + 1)
+        best = max(groups, key=lambda g: a_r[g[-1]] - a_r[g[0]])
+        out[s + best[0]:s + best[-1] + 1] = True
+    return out
+
+
+def _curb_bounds_loop(rs, height, max_span, max_azimuth, curb_height):
+    from smallobs_lite.lidar.breakpoints import _small_segment_positions
+
+    A, B, _ = _small_segment_positions(rs, np.ones(rs.index.size, bool), max_span)
+    small = np.zeros(rs.index.size, bool)
+    small[A] = small[B] = True
+    R = rs.ring_ids.size
+    left, right, found = np.full(R, max_azimuth), np.full(R, -max_azimuth), np.zeros(R, bool)
+    c_all = (height >= curb_height[0]) & (height <= curb_height[1])
+    for r in range(R):
+        s, e = rs.start[r], rs.end[r]
+        a, g, sm, c = rs.azimuth[s:e], rs.G[s:e], small[s:e], c_all[s:e]
+        c_prev = c[(np.arange(e - s) - 1) % max(e - s, 1)]
+        lc = np.nonzero((g < 0) & ~sm & c & (a > 0) & (a < max_azimuth))[0]
+        rc = np.nonzero((g > 0) & ~sm & c_prev & (a < 0) & (a > -max_azimuth))[0]
+        if lc.size:
+            left[r] = a[lc].min()
+        if rc.size:
+            right[r] = a[rc].max()
+        found[r] = bool(lc.size and rc.size)
+    return left, right, found
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_vectorised_road_estimates_equal_their_per_ring_loops(seed):
+    """The all-rings-at-once curb bounds and widest asphalt runs give exactly what the
+    per-ring loops gave (ties, empty rings and wrap-around included)."""
+    from smallobs_lite.lidar.road import _curb_bounds, _widest_runs
+    from smallobs_lite.synth.sensors import full_sweep
+
+    rng = np.random.default_rng(seed)
+    pts = full_sweep()
+    pts = pts[rng.random(len(pts)) < 0.6]  # gaps, so runs split
+    if seed == 5:
+        pts = pts[pts[:, 4] != 3]  # a ring with no returns
+    pts[:, 0] += rng.normal(0, 0.3, len(pts)).astype(np.float32)  # breakpoints everywhere
+    rs = ring_scan(pts)
+    span = np.radians([0.5, 2.0, 5.0][seed % 3])
+    height = rng.uniform(-0.1, 0.4, rs.index.size)
+    for share in (0.3, 0.7, 0.97):
+        ok = (rng.random(rs.index.size) < share) & (np.abs(rs.azimuth) < np.radians(60))
+        assert np.array_equal(_widest_runs(ok, rs, span), _widest_runs_loop(ok, rs, span))
+    band = (0.05, 0.3) if seed % 2 else (0.39, 0.4)  # a narrow band misses some curbs
+    got = _curb_bounds(rs, height, span, np.radians(60), band)
+    want = _curb_bounds_loop(rs, height, span, np.radians(60), band)
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w)
+    # The comparison saw curbs: both found on some rings (wide band), one side on others.
+    assert want[2].any() if seed % 2 else (want[0] < np.radians(60)).any() and not want[2].all()

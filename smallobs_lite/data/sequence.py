@@ -110,8 +110,10 @@ def scan_problems(points, source: str = "points") -> list[str]:
     out = []
     if len(P) == 0:
         return [f"{source}: the scan is empty"]
-    rng = np.sqrt(np.sum(np.asarray(P[:, :3], np.float64) ** 2, axis=1))
-    med = float(np.nanmedian(rng)) if np.isfinite(rng).any() else float("nan")
+    xyz = np.asarray(P[:, :3], np.float64)
+    sq = np.einsum("ij,ij->i", xyz, xyz)  # squared range: the median is all that is needed
+    sq = sq[np.isfinite(sq)]
+    med = float(np.sqrt(np.median(sq))) if sq.size else float("nan")
     if med > _MAX_PLAUSIBLE_MEDIAN_RANGE:
         out.append(f"{source}: median range {med:.0f} m is far beyond a LiDAR's (a VLP-16 "
                    "reaches 100 m): the scan is probably in millimetres; divide x, y, z by "

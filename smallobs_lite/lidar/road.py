@@ -21,16 +21,17 @@ __all__ = ["ROAD_METHODS", "RANSAC_SUBSAMPLE", "fit_plane_ransac", "plane_tilt_d
            "road_mask"]
 
 
-def _curb_bounds(rs: RingScan, points: np.ndarray, plane: np.ndarray | None,
-                 max_span: float, max_azimuth: float, curb_height: tuple):
+def _curb_bounds(rs: RingScan, height: np.ndarray | None, max_span: float,
+                 max_azimuth: float, curb_height: tuple):
     """Per ring, the azimuth interval of the road ahead bounded by curb breakpoints.
 
     Going left from straight ahead (increasing azimuth) the curb is the first breakpoint
     with G = -1 (the sidewalk comes closer) that does not open a small segment and whose
     return lies at curb height above the ground plane; going right it is the first G = +1
     (back down from the sidewalk, in azimuth order) that does not close a small segment and
-    whose previous return is at curb height. Returns (R,) left and right bounds [rad] and
-    whether both were found.
+    whose previous return is at curb height. ``height``: (n,) height of each scan position
+    above the ground plane [m] (None without a plane). Returns (R,) left and right bounds
+    [rad] and whether both were found.
     """
     every = np.ones(rs.index.size, bool)
     A, B, _ = _small_segment_positions(rs, every, max_span)
@@ -41,23 +42,23 @@ def _curb_bounds(rs: RingScan, points: np.ndarray, plane: np.ndarray | None,
     left = np.full(R, max_azimuth)
     right = np.full(R, -max_azimuth)
     found = np.zeros(R, bool)
-    if plane is None:
+    if height is None:
         return left, right, found
-    xyz = np.asarray(np.asarray(points)[rs.index, :3], dtype=np.float64)
-    h = xyz @ plane[:3] + plane[3]
-    at_curb = (h >= curb_height[0]) & (h <= curb_height[1])
+    at_curb = (height >= curb_height[0]) & (height <= curb_height[1])
     az, G = rs.azimuth, rs.G
-    for r in range(R):  # 16 rings: a loop over rings, not points
-        s, e = rs.start[r], rs.end[r]
-        a, g, small, c = az[s:e], G[s:e], in_small[s:e], at_curb[s:e]
-        c_prev = c[(np.arange(e - s) - 1) % max(e - s, 1)]
-        lc = np.nonzero((g < 0) & ~small & c & (a > 0) & (a < max_azimuth))[0]
-        rc = np.nonzero((g > 0) & ~small & c_prev & (a < 0) & (a > -max_azimuth))[0]
-        if lc.size:
-            left[r] = a[lc].min()
-        if rc.size:
-            right[r] = a[rc].max()
-        found[r] = bool(lc.size and rc.size)
+    # All rings at once: positions are grouped by ring, so "the previous return" is the
+    # previous position, wrapping to the ring's last one at its first.
+    ring_of = np.repeat(np.arange(R), rs.end - rs.start)
+    prev = np.arange(rs.index.size) - 1
+    nonempty = rs.end > rs.start
+    prev[rs.start[nonempty]] = rs.end[nonempty] - 1
+    c_prev = at_curb[prev] if prev.size else at_curb
+    lc = np.flatnonzero((G < 0) & ~in_small & at_curb & (az > 0) & (az < max_azimuth))
+    rc = np.flatnonzero((G > 0) & ~in_small & c_prev & (az < 0) & (az > -max_azimuth))
+    np.minimum.at(left, ring_of[lc], az[lc])
+    np.maximum.at(right, ring_of[rc], az[rc])
+    found = (np.bincount(ring_of[lc], minlength=R) > 0) & (
+        np.bincount(ring_of[rc], minlength=R) > 0)
     return left, right, found
 
 
@@ -108,7 +109,12 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
         raise ValueError("xyz: no plane hypothesis (points collinear, or every plane steeper "
                          f"than max_tilt_deg={max_tilt_deg})")
     sub = xyz[:: max(1, m // RANSAC_SUBSAMPLE)]
-    score = (np.abs(sub @ n.T + d) < distance).sum(axis=0)
+    # In place: two fresh (subsample x hypotheses) temporaries cost 5x the arithmetic in
+    # page faults; the same float64 values, so the same scores.
+    resid = sub @ n.T
+    resid += d
+    np.abs(resid, out=resid)
+    score = np.count_nonzero(resid < distance, axis=0)
     best = int(np.argmax(score))
     inl = np.abs(xyz @ n[best] + d[best]) < distance
     if inl.sum() >= 3:
@@ -166,8 +172,9 @@ def plane_candidates(points, params: LidarParams) -> tuple[np.ndarray, np.ndarra
     """(N, 3) float64 coordinates and the (N,) mask of the points a ground plane is fitted
     to: finite, below the sensor, within ``params.plane_radius`` horizontally."""
     xyz = np.asarray(np.asarray(points)[:, :3], dtype=np.float64)
-    near = np.all(np.isfinite(xyz), axis=1) & (xyz[:, 2] < 0) & (
-        np.hypot(xyz[:, 0], xyz[:, 1]) < params.plane_radius)
+    x, y, z = xyz.T  # per column: np.all(..., axis=1) over 3-wide rows is 10x slower
+    near = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & (z < 0) & (
+        np.hypot(x, y) < params.plane_radius)
     return xyz, near
 
 
@@ -207,8 +214,8 @@ def ground_plane(points, params: LidarParams | None = None, **overrides) -> np.n
     return plane
 
 
-def _ground_mask(points: np.ndarray, rs: RingScan, max_span: float, max_azimuth: float,
-                 distance: float, plane: np.ndarray | None, start: str = "widest"):
+def _ground_mask(intensity: np.ndarray, rs: RingScan, max_span: float, max_azimuth: float,
+                 distance: float, height: np.ndarray | None, start: str = "widest"):
     """LiDAR-only road estimate for roads without curbs: ground plane + dark asphalt.
 
     The RANSAC ground plane (:func:`ground_plane`) of the low points within ``radius``
@@ -222,32 +229,26 @@ def _ground_mask(points: np.ndarray, rs: RingScan, max_span: float, max_azimuth:
     ``python tests/bench/detector_recall.py``) "widest" flags 0.56 / 0.71 / 0.47 / 0.64 /
     0.45 of the hittable obstacles at 10-20 / 20-30 / 30-40 / 40-50 / 50-60 m against
     0.52 / 0.52 / 0.33 / 0.34 / 0.25 for "ahead" (the labels as road: 0.59 / 0.73 / 0.47 /
-    0.76 / 0.59), at the same point precision 0.85. Returns per-position road flags.
+    0.76 / 0.59), at the same point precision 0.85. ``intensity``, ``height``: (n,) per
+    scan position (``height`` above the plane [m], None without a plane). Returns
+    per-position road flags.
     """
-    xyz = np.asarray(points[rs.index, :3], dtype=np.float64)
-    intensity = np.asarray(points[rs.index, 3], dtype=np.float64)
     on_road = np.zeros(rs.index.size, bool)
-    if plane is None:
+    if height is None:
         return on_road
-    height = xyz @ plane[:3] + plane[3]
     ground = np.abs(height) < distance
-    if ground.sum() < 50:
+    if ground.sum() < MIN_PLANE_POINTS:
         return on_road
     th = _otsu(intensity[ground])
     asphalt = ground & (intensity <= th)
     az = rs.azimuth
+    if start == "widest":
+        return _widest_runs(asphalt & (np.abs(az) < max_azimuth), rs, max_span)
     for r in range(rs.ring_ids.size):
         s, e = rs.start[r], rs.end[r]
         a_r, ok = az[s:e], asphalt[s:e]
         fwd = np.abs(a_r) < max_azimuth
         if not ok[fwd].any():
-            continue
-        if start == "widest":
-            pos = np.flatnonzero(ok & fwd)
-            cut = np.flatnonzero(np.diff(a_r[pos]) > max_span) + 1
-            groups = np.split(pos, cut)
-            best = max(groups, key=lambda g: a_r[g[-1]] - a_r[g[0]])
-            on_road[s + best[0]:s + best[-1] + 1] = True
             continue
         centre = int(np.argmin(np.abs(a_r)))
         lo = hi = centre
@@ -269,6 +270,30 @@ def _ground_mask(points: np.ndarray, rs: RingScan, max_span: float, max_azimuth:
                     break
         on_road[s + lo:s + hi + 1] = True
     return on_road
+
+
+def _widest_runs(ok: np.ndarray, rs: RingScan, max_span: float) -> np.ndarray:
+    """Per ring, the widest run (in azimuth) of ``ok`` positions with gaps of at most
+    ``max_span`` [rad], the first on ties; (n,) flags of the positions it spans."""
+    pos = np.flatnonzero(ok)
+    out = np.zeros(rs.index.size, bool)
+    if pos.size == 0:
+        return out
+    ring = np.repeat(np.arange(rs.ring_ids.size), rs.end - rs.start)[pos]
+    a = rs.azimuth[pos]
+    new_run = np.ones(pos.size, bool)
+    new_run[1:] = (ring[1:] != ring[:-1]) | (np.diff(a) > max_span)
+    first = np.flatnonzero(new_run)
+    last = np.append(first[1:], pos.size) - 1
+    span = a[last] - a[first]
+    run_ring = ring[first]
+    # Per ring the widest run, the earliest among equals (runs are in azimuth order).
+    order = np.lexsort((np.arange(first.size), -span, run_ring))
+    lead = order[np.r_[True, run_ring[order][1:] != run_ring[order][:-1]]]
+    edges = np.zeros(rs.index.size + 1, np.int64)
+    np.add.at(edges, pos[first[lead]], 1)
+    np.add.at(edges, pos[last[lead]] + 1, -1)
+    return np.cumsum(edges[:-1]) > 0
 
 
 def _otsu(values: np.ndarray, bins: int = 64) -> float:
@@ -352,15 +377,18 @@ def road_mask(points, params: LidarParams | None = None, *, rs: RingScan | None 
     max_span = np.radians(prm.max_span_deg)
     max_az = np.radians(prm.max_azimuth_deg)
     plane = known_plane(P, prm, plane)
+    # Heights of the scan's positions above the plane, shared by both estimates.
+    height = None if plane is None else \
+        np.asarray(P[rs.index, :3], dtype=np.float64) @ plane[:3] + plane[3]
     if road in ("curbs", "auto"):
-        left, right, found = _curb_bounds(rs, P, plane, max_span, max_az, prm.curb_height)
+        left, right, found = _curb_bounds(rs, height, max_span, max_az, prm.curb_height)
         r_of = np.searchsorted(rs.ring_ids, rs.ring)
         between_curbs = (rs.azimuth >= right[r_of]) & (rs.azimuth <= left[r_of])
     if road == "curbs":
         pos_road = between_curbs
     else:
-        pos_road = _ground_mask(P, rs, max_span, max_az, prm.plane_distance, plane,
-                                prm.road_start)
+        pos_road = _ground_mask(np.asarray(P[rs.index, 3], dtype=np.float64), rs, max_span,
+                                max_az, prm.plane_distance, height, prm.road_start)
         if road == "auto":  # curbs, where found, narrow the ground estimate further
             pos_road &= between_curbs | ~found[r_of]
     out[rs.index] = pos_road
