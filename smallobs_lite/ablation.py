@@ -478,7 +478,7 @@ def _score(model, data, truth, threads: int, point) -> dict:
     (calibration frames) are never scored. The headline counts the instances within the
     LiDAR's reach; the record keeps every instance's detection, the detections at each
     threshold of the curve (``detected_at``) and, for comparison with earlier records,
-    the arg-max scores by the paper's rule (``argmax``)."""
+    the arg-max scores by the course's 20 % rule (``argmax``)."""
     from .evaluation.operating import PointScore, _frame_counts, classes_of
     from .evaluation.segmentation import SegmentationMetrics
     from .segmenter.train import predict_logits
@@ -1065,9 +1065,10 @@ def _point_tables(record: dict) -> list[str]:
             (("threshold", 2), ("min_pixels", 0), ("val_idr", 3),
              ("val_false_per_frame", 2))) + " |")
     lines += ["", "## The same networks at their arg-max (the earlier protocol)", "",
-              "Every instance, the paper's rule (an instance is detected by any predicted "
-              "pixel), predictions upsampled nearest: what the record reported before it "
-              "scored at operating points.", "",
+              "Every instance, detected when at least 20 % of its own pixels are predicted "
+              "obstacle (the course's reading of the paper's 20 % rule, chapter 06), "
+              "predictions upsampled nearest: what the record reported before it scored at "
+              "operating points.", "",
               "| row | IDR | iFDR | PDR | mIoU |", "|---|---|---|---|---|"]
     for c, e in res.items():
         am = [r["argmax"] for r in e["runs"]]

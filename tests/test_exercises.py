@@ -530,3 +530,26 @@ def test_farthest_hit_accepts_the_rings_as_the_hint_builds_them():
     assert ex.check_farthest_hit(with_array).status == "correct"
     r = ex.check_farthest_hit(lambda p, lab, d: None)
     assert r.status == "wrong"
+
+
+def test_wrong_axis_and_missing_translation_are_named_as_students_write_them():
+    """A student's torch.cat on dim 0 (a new output filter) and a projection with the
+    rotation only each get the message naming that mistake, not a generic one."""
+    import torch
+
+    def cat_dim0(w_rgb):
+        w = torch.as_tensor(w_rgb)
+        return torch.cat([w, torch.zeros_like(w[:1])], dim=0)
+
+    r = ex.check_widen_weight(cat_dim0)
+    assert r.status == "wrong" and "axis 0" in r.message
+
+    def rotation_only(xyz, K, T_cam_lidar):
+        R = np.asarray(T_cam_lidar)[:3, :3]
+        cam = np.asarray(xyz) @ R.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = (cam @ np.asarray(K).T)[:, :2] / cam[:, 2:3]
+        return uv, cam[:, 2] > 0
+
+    r = ex.check_project_pinhole(rotation_only)
+    assert r.status == "wrong" and "translation" in r.message

@@ -117,6 +117,12 @@ def _no_division(xyz, K, T):
     return (cam @ np.asarray(K).T)[:, :2], cam[:, 2] > 0
 
 
+def _no_translation(xyz, K, T):
+    T = np.array(T, dtype=np.float64)
+    T[:3, 3] = 0.0
+    return project_pinhole(xyz, K, T)
+
+
 def _inverse_extrinsics(xyz, K, T):
     return project_pinhole(xyz, K, np.linalg.inv(np.asarray(T, float)))
 
@@ -173,6 +179,8 @@ register(Exercise(
      ("a point behind the car", (_PTS[3:4], _K, _T)),
      ("a point beside the camera", (_PTS[4:5], _K, _T))],
     [(_no_division, "the perspective division by the depth z is missing"),
+     (_no_translation, "the translation is missing: x_cam = R x + t, with t = "
+                       "T_cam_lidar[:3, 3] (the camera sits away from the LiDAR)"),
      (_inverse_extrinsics, "T_cam_lidar maps LiDAR points to the camera: do not invert it"),
      (_all_valid, "points behind the camera (z <= 0) must be flagged invalid"),
      (_uv_swapped, "u and v are swapped: u is the column (from x_cam), v the row (from "

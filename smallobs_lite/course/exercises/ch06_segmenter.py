@@ -56,6 +56,16 @@ def _new_channel_first(w_rgb):
     return np.concatenate([np.zeros_like(w[:, :1]), w], axis=1)
 
 
+def _output_axis(w_rgb):
+    w = np.asarray(w_rgb)
+    return np.concatenate([w, np.zeros_like(w[:1])], axis=0)
+
+
+def _kernel_axis(w_rgb):
+    w = np.asarray(w_rgb)
+    return np.concatenate([w, np.zeros_like(w[..., :1])], axis=-1)
+
+
 def _rescaled(w_rgb):
     w = np.asarray(w_rgb)
     return np.concatenate([w * 0.75, np.zeros_like(w[:, :1])], axis=1)
@@ -100,6 +110,10 @@ register(Exercise(
                      "map then changes the output from the first step; start it at zero"),
      (_new_channel_first, "the zeros come first: the RGB filters must keep channels 0-2 "
                           "(the input is R, G, B, confidence)"),
+     (_output_axis, "the zeros were added along axis 0, as a new output filter: the input "
+                    "channels are axis 1 (out, in, kh, kw), so the result is (out, 4, kh, kw)"),
+     (_kernel_axis, "the zeros were added along the last axis, a kernel column: the input "
+                    "channels are axis 1 (out, in, kh, kw)"),
      (_rescaled, "the RGB filters are rescaled: keep them as they are, the new channel "
                  "adds nothing at the start")]))
 
