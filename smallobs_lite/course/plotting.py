@@ -21,6 +21,7 @@ __all__ = [
     "show_image_and_labels",
     "overlay_points",
     "birds_eye",
+    "froc_curve",
     "plot_points_3d",
     "plot_ring_profile",
     "show_network_input",
@@ -492,13 +493,50 @@ def froc_curves(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), ax=None, figs
             x, est, lo, hi = (np.array(t) for t in zip(*pts, strict=True))
             ax.errorbar(x, est, yerr=[est - lo, hi - est], color=colour, lw=2, capsize=4,
                         marker="s", ms=5, label=f"{row} (IDR within a budget, 95 %)")
-    ax.set_xscale("log")
-    ax.set_xlabel("false obstacle components per frame (test)")
+    _false_axis(ax)
     ax.set_ylabel("IDR, obstacles within the LiDAR's reach")
     ax.set_ylim(0, 1)
-    ax.grid(alpha=0.3, which="both")
+    ax.grid(alpha=0.3)
     ax.set_title("thin: one seed's threshold sweep; dot: its operating point")
     ax.legend(loc="lower right", fontsize=8)
+    return ax
+
+
+def _false_axis(ax) -> None:
+    """A log x axis of false components per frame, labelled with plain numbers (the
+    default 3x10^-1 minor labels run into each other)."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator, StrMethodFormatter
+
+    ax.set_xscale("log")
+    lo, hi = ax.get_xlim()
+    ticks = [t for t in (0.05, 0.1, 0.2, 0.3, 0.5, 1, 1.5, 2, 3, 5, 10, 20, 50)
+             if lo <= t <= hi]
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.xaxis.set_major_formatter(StrMethodFormatter("{x:g}"))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("false obstacle components per frame (test, log scale)")
+
+
+def froc_curve(curve: list[dict], at: dict, ax=None):
+    """One network's detector curve (IDR against false components per frame, log scale)
+    with its operating point starred: ``curve`` as in ``PointScore.result()["curve"]``,
+    ``at`` that result.
+
+    Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
+    """
+    if ax is None:
+        _, ax = _plt().subplots(figsize=(6, 3.6))
+    c = sorted(curve, key=lambda p: p["false_per_frame"])
+    ax.plot([p["false_per_frame"] for p in c], [p["idr"] for p in c], "o-",
+            label="threshold swept")
+    ax.plot(at["false_per_frame"], at["idr"], "r*", ms=14, label="operating point")
+    _false_axis(ax)
+    ax.set_ylabel("IDR")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("one network, one curve (FROC)")
     return ax
 
 
