@@ -72,26 +72,61 @@ def colour_labels(label: np.ndarray) -> np.ndarray:
     return LABEL_COLOURS[lab]
 
 
-def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0.5,
-                          figsize=(15, 4.5)):
-    """Image, label map and their blend side by side, with a legend of the present labels."""
-    plt = _plt()
-    from matplotlib.patches import Patch
+def _obstacle_window(label: np.ndarray, pad: int = 30, aspect: float = 16 / 9):
+    """(r0, r1, c0, c1) of a window around every obstacle pixel (label >= 2), padded and
+    widened to ``aspect``; None when the frame has no obstacle."""
+    rows, cols = np.nonzero(np.asarray(label) >= 2)
+    if rows.size == 0:
+        return None
+    H, W = label.shape
+    r0, r1 = max(0, rows.min() - pad), min(H, rows.max() + pad + 1)
+    c0, c1 = max(0, cols.min() - pad), min(W, cols.max() + pad + 1)
+    h, w = r1 - r0, c1 - c0
+    if w < aspect * h:  # widen about the centre, within the image
+        w = min(W, int(np.ceil(aspect * h)))
+        c0 = int(np.clip((c0 + c1) / 2 - w / 2, 0, W - w))
+        c1 = c0 + w
+    else:
+        h = min(H, int(np.ceil(w / aspect)))
+        r0 = int(np.clip((r0 + r1) / 2 - h / 2, 0, H - h))
+        r1 = r0 + h
+    return r0, r1, c0, c1
 
-    fig, axes = plt.subplots(1, 3, figsize=figsize)
+
+def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0.5,
+                          figsize=None, zoom: bool = True):
+    """Image, label map and their blend side by side, with a legend of the present labels.
+
+    ``zoom``: a second row shows the same three panels cropped around the small
+    obstacles (a few pixels each at full size), the crop outlined in white above.
+
+    Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+    """
+    plt = _plt()
+    from matplotlib.patches import Patch, Rectangle
+
+    win = _obstacle_window(label) if zoom else None
+    rows = 1 if win is None else 2
+    fig, axes = plt.subplots(rows, 3, figsize=figsize or (15, 4.2 * rows), squeeze=False)
     col = colour_labels(label)
-    axes[0].imshow(image)
-    axes[0].set_title("camera image")
-    axes[1].imshow(col)
-    axes[1].set_title("labels")
-    axes[2].imshow(np.clip((1 - alpha) * image / 255.0 + alpha * col, 0, 1))
-    axes[2].set_title("blend")
-    for ax in axes:
+    blend = np.clip((1 - alpha) * image / 255.0 + alpha * col, 0, 1)
+    for j, (img, title) in enumerate(((image, "camera image"), (col, "labels"),
+                                      (blend, "blend"))):
+        axes[0, j].imshow(img)
+        axes[0, j].set_title(title)
+        if win is not None:
+            r0, r1, c0, c1 = win
+            axes[0, j].add_patch(Rectangle((c0 - 0.5, r0 - 0.5), c1 - c0, r1 - r0, fill=False,
+                                           ec="white", lw=1.2))
+            axes[1, j].imshow(img[r0:r1, c0:c1], interpolation="nearest",
+                              extent=(c0 - 0.5, c1 - 0.5, r1 - 0.5, r0 - 0.5))
+            axes[1, j].set_title(f"zoom: columns {c0}-{c1}, rows {r0}-{r1}", fontsize=10)
+    for ax in axes.ravel():
         ax.axis("off")
     present = np.unique(label)
     fig.legend(handles=[Patch(color=LABEL_COLOURS[v], label=f"{v} {LABEL_NAMES[v]}")
                         for v in present], loc="lower center", ncol=len(present), frameon=False)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.tight_layout(rect=(0, 0.08 / rows, 1, 1))
     return fig
 
 
