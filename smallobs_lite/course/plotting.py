@@ -21,6 +21,8 @@ __all__ = [
     "show_image_and_labels",
     "overlay_points",
     "birds_eye",
+    "map_on_image",
+    "projection_before_after",
     "froc_curve",
     "plot_points_3d",
     "plot_ring_profile",
@@ -127,6 +129,56 @@ def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0
     fig.legend(handles=[Patch(color=LABEL_COLOURS[v], label=f"{v} {LABEL_NAMES[v]}")
                         for v in present], loc="lower center", ncol=len(present), frameon=False)
     fig.tight_layout(rect=(0, 0.08 / rows, 1, 1))
+    return fig
+
+
+def map_on_image(image: np.ndarray, label: np.ndarray | None, cmap: np.ndarray, ax=None,
+                 title: str | None = None, zoom: bool = True):
+    """A confidence map in red over the image, the ground-truth obstacle masks outlined
+    in green; ``zoom`` crops to the obstacles (as :func:`show_image_and_labels`).
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+    """
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(10, 4.5))
+    win = _obstacle_window(label) if (zoom and label is not None) else None
+    r0, r1, c0, c1 = win or (0, image.shape[0], 0, image.shape[1])
+    ext = (c0 - 0.5, c1 - 0.5, r1 - 0.5, r0 - 0.5)
+    cm = np.asarray(cmap, np.float32)[r0:r1, c0:c1]
+    ax.imshow(image[r0:r1, c0:c1], extent=ext, interpolation="nearest")
+    ax.imshow(np.dstack([np.ones_like(cm), np.zeros_like(cm), np.zeros_like(cm), cm]),
+              extent=ext, interpolation="nearest")
+    if label is not None:
+        ax.contour(np.arange(c0, c1), np.arange(r0, r1), label[r0:r1, c0:c1] >= 2,
+                   levels=[0.5], colors="lime", linewidths=0.9)
+    ax.set_xlim(ext[0], ext[1])
+    ax.set_ylim(ext[2], ext[3])
+    ax.axis("off")
+    if title:
+        ax.set_title(title, fontsize=10)
+    return ax
+
+
+def projection_before_after(image: np.ndarray, label: np.ndarray, points: np.ndarray,
+                            calib: Calibration, extrinsics: dict, sigma: float = 5.0):
+    """One panel per named ``T_cam_lidar`` in ``extrinsics``: the confidence map of
+    ``points`` projected with it (red) over the image, obstacle masks outlined in green,
+    zoomed on the obstacles. Returns the figure.
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+    """
+    from ..maps.confidence import confidence_map
+
+    plt = _plt()
+    n = len(extrinsics)
+    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4), squeeze=False)
+    for ax, (name, T) in zip(axes[0], extrinsics.items(), strict=True):
+        cm = confidence_map(points, calib, sigma=sigma, T_cam_lidar=T)
+        map_on_image(image, label, cm, ax=ax, title=f"{name} extrinsics")
+    fig.suptitle("confidence map (red) of the obstacle points; green: the obstacle masks",
+                 fontsize=10)
+    fig.tight_layout()
     return fig
 
 
