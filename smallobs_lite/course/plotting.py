@@ -21,7 +21,6 @@ __all__ = [
     "show_image_and_labels",
     "overlay_points",
     "birds_eye",
-    "map_on_image",
     "projection_before_after",
     "froc_curve",
     "plot_points_3d",
@@ -74,27 +73,6 @@ def colour_labels(label: np.ndarray) -> np.ndarray:
     return LABEL_COLOURS[lab]
 
 
-def _obstacle_window(label: np.ndarray, pad: int = 30, aspect: float = 16 / 9):
-    """(r0, r1, c0, c1) of a window around every obstacle pixel (label >= 2), padded and
-    widened to ``aspect``; None when the frame has no obstacle."""
-    rows, cols = np.nonzero(np.asarray(label) >= 2)
-    if rows.size == 0:
-        return None
-    H, W = label.shape
-    r0, r1 = max(0, rows.min() - pad), min(H, rows.max() + pad + 1)
-    c0, c1 = max(0, cols.min() - pad), min(W, cols.max() + pad + 1)
-    h, w = r1 - r0, c1 - c0
-    if w < aspect * h:  # widen about the centre, within the image
-        w = min(W, int(np.ceil(aspect * h)))
-        c0 = int(np.clip((c0 + c1) / 2 - w / 2, 0, W - w))
-        c1 = c0 + w
-    else:
-        h = min(H, int(np.ceil(w / aspect)))
-        r0 = int(np.clip((r0 + r1) / 2 - h / 2, 0, H - h))
-        r1 = r0 + h
-    return r0, r1, c0, c1
-
-
 def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0.5,
                           figsize=None, zoom: bool = True):
     """Image, label map and their blend side by side, with a legend of the present labels.
@@ -107,7 +85,7 @@ def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0
     plt = _plt()
     from matplotlib.patches import Patch, Rectangle
 
-    win = _obstacle_window(label) if zoom else None
+    win = zoom_box(label=label, pad=30, aspect=16 / 9) if zoom else None
     rows = 1 if win is None else 2
     fig, axes = plt.subplots(rows, 3, figsize=figsize or (15, 4.2 * rows), squeeze=False)
     col = colour_labels(label)
@@ -117,12 +95,13 @@ def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0
         axes[0, j].imshow(img)
         axes[0, j].set_title(title)
         if win is not None:
-            r0, r1, c0, c1 = win
-            axes[0, j].add_patch(Rectangle((c0 - 0.5, r0 - 0.5), c1 - c0, r1 - r0, fill=False,
-                                           ec="white", lw=1.2))
-            axes[1, j].imshow(img[r0:r1, c0:c1], interpolation="nearest",
-                              extent=(c0 - 0.5, c1 - 0.5, r1 - 0.5, r0 - 0.5))
-            axes[1, j].set_title(f"zoom: columns {c0}-{c1}, rows {r0}-{r1}", fontsize=10)
+            rs, cs, extent = _crop(win, np.shape(img))
+            axes[0, j].add_patch(Rectangle((extent[0], extent[3]), extent[1] - extent[0],
+                                           extent[2] - extent[3], fill=False, ec="white",
+                                           lw=1.2))
+            axes[1, j].imshow(img[rs, cs], interpolation="nearest", extent=extent)
+            axes[1, j].set_title(f"zoom: columns {cs.start}-{cs.stop - 1}, rows "
+                                 f"{rs.start}-{rs.stop - 1}", fontsize=10)
     for ax in axes.ravel():
         ax.axis("off")
     present = np.unique(label)
@@ -132,39 +111,12 @@ def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0
     return fig
 
 
-def map_on_image(image: np.ndarray, label: np.ndarray | None, cmap: np.ndarray, ax=None,
-                 title: str | None = None, zoom: bool = True):
-    """A confidence map in red over the image, the ground-truth obstacle masks outlined
-    in green; ``zoom`` crops to the obstacles (as :func:`show_image_and_labels`).
-
-    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
-    """
-    plt = _plt()
-    if ax is None:
-        _, ax = plt.subplots(figsize=(10, 4.5))
-    win = _obstacle_window(label) if (zoom and label is not None) else None
-    r0, r1, c0, c1 = win or (0, image.shape[0], 0, image.shape[1])
-    ext = (c0 - 0.5, c1 - 0.5, r1 - 0.5, r0 - 0.5)
-    cm = np.asarray(cmap, np.float32)[r0:r1, c0:c1]
-    ax.imshow(image[r0:r1, c0:c1], extent=ext, interpolation="nearest")
-    ax.imshow(np.dstack([np.ones_like(cm), np.zeros_like(cm), np.zeros_like(cm), cm]),
-              extent=ext, interpolation="nearest")
-    if label is not None:
-        ax.contour(np.arange(c0, c1), np.arange(r0, r1), label[r0:r1, c0:c1] >= 2,
-                   levels=[0.5], colors="lime", linewidths=0.9)
-    ax.set_xlim(ext[0], ext[1])
-    ax.set_ylim(ext[2], ext[3])
-    ax.axis("off")
-    if title:
-        ax.set_title(title, fontsize=10)
-    return ax
-
-
 def projection_before_after(image: np.ndarray, label: np.ndarray, points: np.ndarray,
                             calib: Calibration, extrinsics: dict, sigma: float = 5.0):
     """One panel per named ``T_cam_lidar`` in ``extrinsics``: the confidence map of
-    ``points`` projected with it (red) over the image, obstacle masks outlined in green,
-    zoomed on the obstacles. Returns the figure.
+    ``points`` projected with it over the image (:func:`map_overlay`, the obstacles
+    outlined), all panels zoomed on the same box around the maps and the obstacles.
+    Returns the figure.
 
     Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
     """
@@ -172,13 +124,13 @@ def projection_before_after(image: np.ndarray, label: np.ndarray, points: np.nda
 
     plt = _plt()
     n = len(extrinsics)
-    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4), squeeze=False)
-    for ax, (name, T) in zip(axes[0], extrinsics.items(), strict=True):
-        cm = confidence_map(points, calib, sigma=sigma, T_cam_lidar=T)
-        map_on_image(image, label, cm, ax=ax, title=f"{name} extrinsics")
-    fig.suptitle("confidence map (red) of the obstacle points; green: the obstacle masks",
-                 fontsize=10)
-    fig.tight_layout()
+    maps = {name: confidence_map(points, calib, sigma=sigma, T_cam_lidar=T)
+            for name, T in extrinsics.items()}
+    box = zoom_box(np.max(list(maps.values()), axis=0), label, aspect=16 / 9)
+    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4), squeeze=False, layout="constrained")
+    for j, (ax, (name, cm)) in enumerate(zip(axes[0], maps.items(), strict=True)):
+        map_overlay(ax, image, cm, label, zoom=box, title=f"{name} extrinsics",
+                    colorbar=j == n - 1, legend=j == 0)
     return fig
 
 
