@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from .data.truth import has_truth
+from .optional import TORCH_THREADS
 from .params import LidarParams, MethodParams, RefineParams, TrainParams
 
 __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
@@ -857,8 +858,9 @@ def _command(s: dict) -> str:
     for key, flag in (("iters", "--iters"), ("eval_every", "--eval-every")):
         if t.get(key) != getattr(d.train, key):
             cmd += f" {flag} {t[key]}"
-    if t.get("threads", d.train.threads) != d.train.threads:  # another count, other networks
-        cmd += f" --threads {t['threads']}"
+    # Always: the default is the machine's core count, and another count trains other
+    # networks (a record made before the field trained on one thread).
+    cmd += f" --threads {t.get('threads', TORCH_THREADS)}"
     if s.get("calibration", "per-sequence") != d.calibration:
         cmd += f" --calibration {s.get('calibration', 'per-sequence')}"
     for key, flag in (("calib_frames", "--calib-frames"), ("max_frames", "--max-frames")):

@@ -226,11 +226,11 @@ def bench_segmenter(frames: int = 20, repeats: int = 3,
                     threads: int | None = None) -> dict[str, float]:
     """Inference of the compact segmenter at the training resolution (4 x 180 x 320, batch
     1 and batch 8), and one training step of the recipe (``TrainParams``: its batch of
-    crops, its widths), on the CPU with ``threads`` torch threads (default: the package's
-    fixed count, ``optional.TORCH_THREADS``, the path users run)."""
-    from .optional import torch_threads
+    crops, its widths), on the CPU with ``threads`` torch threads (default
+    ``optional.SEGMENTER_THREADS``, every core this process may use: the path users run)."""
+    from .optional import SEGMENTER_THREADS, torch_threads
 
-    with torch_threads(threads) as n:
+    with torch_threads(SEGMENTER_THREADS if threads is None else threads) as n:
         return _bench_segmenter(frames, repeats, n)
 
 
@@ -352,20 +352,17 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
               "whole figure)")
         return 0
     if what == "segmenter":
-        import torch
 
-        from .optional import TORCH_THREADS
+        from .optional import SEGMENTER_THREADS
 
-        # The default path (a fixed thread count), then torch's own default count of this
-        # machine (its physical cores), in the same run: the ratio is what the fixed count
-        # costs or saves here now.
-        own = torch.get_num_threads()
-        counts = [TORCH_THREADS] + ([own] if own != TORCH_THREADS else [])
+        # The default path (every core this process may use), then one thread, in the
+        # same run: the ratio is what the default saves here now.
+        counts = [SEGMENTER_THREADS] + ([1] if SEGMENTER_THREADS != 1 else [])
         rs = {n: bench_segmenter(frames, repeats, threads=n) for n in counts}
-        r = rs[TORCH_THREADS]
+        r = rs[SEGMENTER_THREADS]
         print(f"compact segmenter ({int(r['parameters']):,} parameters), CPU, {cores} cores, "
-              f"medians; torch threads {' | '.join(map(str, counts))} (the package's fixed "
-              "count first, then torch's own default here):")
+              f"medians; torch threads {' | '.join(map(str, counts))} (the default, every "
+              "core this process may use, first; then one):")
         rows = (("inference 320x180, batch 1", "infer_batch1", "frame"),
                 ("inference 320x180, batch 8", "infer_batch8_per_frame", "frame"),
                 ("predict() (numpy in, classes out)", "predict_per_frame", "frame"),
@@ -373,7 +370,7 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
                  f"{r['crop_w']:.0f}", "train_step", "step"))
         for label, key, per in rows:
             cells = " | ".join(f"{rs[n][key] * 1e3:7.1f}" for n in counts)
-            ratio = (f"   ({rs[counts[1]][key] / r[key]:.2f}x the default's time)"
+            ratio = (f"   (the default takes {r[key] / rs[counts[1]][key]:.2f}x one thread's)"
                      if len(counts) > 1 else "")
             print(f"  {label:<36} {cells} ms per {per}{ratio}")
         print(f"  -> the recipe's {r['iters']:.0f} steps in "

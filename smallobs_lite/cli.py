@@ -684,9 +684,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--eval-every", type=int, default=None,
                         help=f"validation interval (default {tp.eval_every})")
         sp.add_argument("--threads", type=int, default=None,
-                        help=f"torch CPU threads (default {tp.threads}, fixed so that on the CPU a "
-                        "seed gives the same network on every machine; another count gives "
-                        "another, equally valid, network)")
+                        help=f"torch CPU threads (default {tp.threads}: the cores this "
+                        "process may use). The same seed and the same count give the same "
+                        "network; another count, another, equally valid, one (the committed "
+                        "record: --threads 2)")
 
     sp = sub.add_parser("course-data", help="generate the course data set once (chapters "
                         "06-08; a few minutes with a progress bar), or say where it is")

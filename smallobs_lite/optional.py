@@ -15,21 +15,38 @@ import numbers
 import os
 
 __all__ = ["import_open3d", "import_torch", "has_numba", "torch_device", "torch_threads",
-           "check_threads", "TORCH_THREADS"]
+           "check_threads", "TORCH_THREADS", "SEGMENTER_THREADS", "available_cores"]
 
-#: torch's CPU threads while the segmenter and the Conv-1D baseline train and predict on
-#: the CPU. A convolution splits its sums across threads, so the same network on the same
-#: input gives other float roundings with another count (1 and 2 threads: other logits,
-#: and after 20 training steps other weights), and training amplifies that: one fixed
-#: count gives the same network on every machine with the same CPU kind and torch build,
-#: however many cores it has or how busy it is. One thread, because on a 2-core machine
-#: that also runs another job two threads made 30 training steps about 3x slower than one
-#: (the threads wait for each other); on an idle 2-core machine one thread takes 1.8x as
-#: long per step as two (``python -m smallobs_lite bench segmenter``). On a CUDA device
-#: the network runs on the GPU and the count does not matter. The extrinsics
-#: refinement's tensors are too small for torch to split (its result does not depend on
-#: the count).
+#: torch's CPU threads of a notebook kernel (``sol.setup()``) and of the small networks:
+#: the Conv-1D baseline and the from-scratch loops of the chapters. A convolution splits
+#: its sums across threads, so the same network on the same input gives other float
+#: roundings with another count (1 and 2 threads: logits 2e-8 apart, and after 3 training
+#: steps weights 1e-3 apart), and training amplifies that. One fixed thread gives the
+#: chapters' Conv-1D numbers on every machine of one CPU kind and torch build; these
+#: networks are too small for a second thread to pay. The extrinsics refinement's tensors
+#: are too small for torch to split (its result does not depend on the count).
 TORCH_THREADS = 1
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where
+    the platform has none)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+#: torch's CPU threads for the segmenter's training and prediction by default: every core
+#: this process may use, so that a user waits least on the machine they have (on an idle
+#: 2-core machine two threads take 0.72x the time of one per training step and 0.77x per
+#: prediction: ``python -m smallobs_lite bench segmenter``). The promise is stated for
+#: the count: **the same seed and the same thread count give the same network** (on one
+#: CPU kind and torch build); another count trains another, equally valid, network. The
+#: count is recorded in every checkpoint and run record, ``evaluate`` predicts with it,
+#: and ``--threads N`` (``TrainParams.threads``) reproduces a record made with N: the
+#: committed one was made with 2. On a machine shared with another job, fewer threads
+#: than cores avoid threads waiting for each other (``--threads 1``).
+SEGMENTER_THREADS = available_cores()
 
 
 @functools.lru_cache(maxsize=1)

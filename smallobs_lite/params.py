@@ -30,7 +30,7 @@ import json
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
 
-from .optional import TORCH_THREADS, check_threads
+from .optional import SEGMENTER_THREADS, check_threads
 
 __all__ = [
     "Params",
@@ -459,11 +459,11 @@ class TrainParams(Params):
                            "same seed with zero weights on the map, so rows of a table are "
                            "paired (they differ only by what the map adds)")
     factor: int = _f(4, "", "downscaling of the inputs (4: 1280x720 -> 320x180)")
-    threads: int = _f(TORCH_THREADS, "", "torch CPU threads while training and validating: "
-                      "on the CPU the network depends on the count (float sums split "
-                      "across threads), so a fixed count gives the same network on every "
-                      "machine of one CPU kind; 1 is also the fastest on a 2-core machine "
-                      "that runs another job")
+    threads: int = _f(SEGMENTER_THREADS, "", "torch CPU threads while training and "
+                      "validating (default: the cores this process may use). On the CPU "
+                      "the network depends on the count (float sums split across threads): "
+                      "the same seed and the same count give the same network on one CPU "
+                      "kind; the committed record was made with 2")
 
     def validate(self) -> None:
         self._positive("iters", "batch", "lr", "eval_every", "factor")

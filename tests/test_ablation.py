@@ -4,6 +4,7 @@ the pieces it adds: map options, crops, the selection score."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -312,3 +313,16 @@ def test_paired_differences_take_the_seeds_both_rows_trained():
     record["results"]["cm/ransac"]["runs"] = [dict(r, seed=r["seed"] + 10) for r in
                                              record["results"]["cm/ransac"]["runs"]]
     assert np.isnan(row_interval(record, "cm/ransac", minus="rgb")[0])
+
+
+def test_the_record_command_always_names_its_thread_count():
+    """The default count is the machine's, so a record's command must say the count it
+    was made with: 2 for the committed record, 1 for one made before the field existed."""
+    from smallobs_lite.ablation import _command
+
+    rec = json.loads((Path(__file__).resolve().parents[1] / "results" / "ablation.json")
+                     .read_text())
+    assert "--threads 2" in _command(rec["settings"])
+    legacy = {k: v for k, v in rec["settings"].items()}
+    legacy["train"] = {k: v for k, v in rec["settings"]["train"].items() if k != "threads"}
+    assert _command(legacy).endswith("--threads 1") or " --threads 1 " in _command(legacy)

@@ -91,14 +91,15 @@ def test_seeds_are_paired_across_inputs():
 
 
 def test_a_seed_gives_the_same_network_whatever_torch_threads_the_process_has():
-    """A convolution splits its sums across torch's threads, so the network would differ
-    with the machine's core count; training and prediction run on a fixed count. This
-    is a promise for one machine (or one CPU kind): on another CPU the same seed trains
-    another network, as the kernels round otherwise (what stays the same is tested by
+    """A convolution splits its sums across torch's threads, so the network depends on the
+    count; training and prediction run on TrainParams.threads (by default the cores this
+    process may use), whatever count the process had set. The promise is for one count
+    on one machine (or one CPU kind): on another CPU the same seed trains another network,
+    as the kernels round otherwise (what stays the same is tested by
     test_reference_checkpoints_classify_the_samples_alike_on_another_cpu)."""
     import torch
 
-    from smallobs_lite.optional import TORCH_THREADS
+    from smallobs_lite.optional import SEGMENTER_THREADS, available_cores
     from smallobs_lite.segmenter.train import predict
 
     train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
@@ -120,7 +121,7 @@ def test_a_seed_gives_the_same_network_whatever_torch_threads_the_process_has():
     assert loss1 == loss2
     assert all(np.array_equal(a, b) for a, b in zip(w1, w2, strict=True))
     np.testing.assert_array_equal(p1, p2)
-    assert hist["params"]["threads"] == TORCH_THREADS
+    assert hist["params"]["threads"] == SEGMENTER_THREADS == available_cores()
 
 
 def test_thread_counts_are_checked_named_and_restored():

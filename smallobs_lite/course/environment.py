@@ -14,7 +14,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..optional import TORCH_THREADS, _preload_libusb, import_open3d, torch_device
+from ..optional import (
+    SEGMENTER_THREADS,
+    TORCH_THREADS,
+    _preload_libusb,
+    import_open3d,
+    torch_device,
+)
 
 __all__ = [
     "REQUIRED", "versions", "quick_mode", "torch_device", "SetupReport", "setup",
@@ -92,7 +98,8 @@ class SetupReport:
 
     def __str__(self) -> str:
         lines = [f"smallobs_lite environment (seed {self.seed}, torch device {self.device}, "
-                 f"torch CPU threads {TORCH_THREADS})"]
+                 f"torch CPU threads {TORCH_THREADS} in this kernel, {SEGMENTER_THREADS} for the "
+                 "segmenter)"]
         for name, ver in self.versions.items():
             lines.append(f"  {name:<24} {ver or 'MISSING'}")
         if self.samples:
@@ -141,10 +148,11 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
     ----------
     seed : int
         Seeds Python's ``random``, numpy's legacy global generator and torch, and fixes
-        torch's CPU threads to ``optional.TORCH_THREADS`` for the whole kernel (a network's
-        float roundings depend on the count, so a chapter's numbers would otherwise differ
-        by machine; the synthetic renderer sets its own count, so making the course data
-        in a kernel stays as fast).
+        torch's CPU threads to ``optional.TORCH_THREADS`` (one) for the whole kernel: the
+        small networks (Conv-1D, the chapters' from-scratch loops) round their floats by
+        the count, so a chapter's numbers would otherwise differ by machine. The segmenter
+        trains and predicts on its own count (``TrainParams.threads``, every core by
+        default); the synthetic renderer sets its own too.
     verbose : bool
         Print the report.
     strict : bool

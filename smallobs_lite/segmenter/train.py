@@ -114,11 +114,12 @@ def predict(model, x: np.ndarray, batch: int = 1, device: str = "cpu",
     full resolution ``size`` (H, W) [px] at that threshold and minimum component size, as
     ``evaluate`` and ``frame`` decide them.
 
-    One frame at a time by default: on one thread of a 2-core machine a batch of 8 ran at
-    14 frames/s and single frames at 19 (``python -m smallobs_lite bench segmenter``; two
-    threads: 25 and 37). ``threads``: torch's
-    CPU threads (default :data:`smallobs_lite.optional.TORCH_THREADS`, a fixed count so
-    that the same model and input give the same classes on every machine).
+    One frame at a time by default: single frames run faster than batches of 8 on a 2-core
+    machine (``python -m smallobs_lite bench segmenter``). ``threads``: torch's CPU threads
+    (default :data:`smallobs_lite.optional.SEGMENTER_THREADS`, every core this process may
+    use). The logits depend on the count in their last bits (1 and 2 threads: 2e-8
+    apart), so a class can flip where a probability sits on the threshold; ``evaluate``
+    and ``frame`` predict with the count the checkpoint was trained with.
 
     Explained in ``notebooks/07_evaluation_and_ablations.ipynb``."""
     if point is not None:
@@ -139,8 +140,9 @@ def _forward(model, x: np.ndarray, batch: int, device: str, threads: int | None)
     """The model's logits on ``x``, ``batch`` frames at a time, as CPU tensors. On the CPU
     the network runs in the channels-last memory format (a copy: the model passed is left
     as it is), which oneDNN's convolutions take about 1.4x faster for inference."""
-    from ..optional import torch_threads
+    from ..optional import SEGMENTER_THREADS, torch_threads
 
+    threads = SEGMENTER_THREADS if threads is None else threads
     net = model
     if str(device) == "cpu":
         net = copy.deepcopy(model).to(memory_format=torch.channels_last)
@@ -261,8 +263,9 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
         weights), ``map_dropout`` (crops trained without the map), ``eval_every`` and
         ``select_after`` (validated every ``eval_every`` steps from that share of the
         schedule on, and at the last step),
-        ``widths``, ``threads`` (torch's CPU threads: a fixed count, so that a seed gives
-        the same network on every machine); ``**overrides`` change fields
+        ``widths``, ``threads`` (torch's CPU threads, by default every core this process
+        may use: the same seed and the same count give the same network); ``**overrides``
+        change fields
         (``train_segmenter(tr, va, iters=30)``).
     seed : torch and crop-sampler seed; device : "cpu", "cuda" or None (auto).
     init_model : start from this network (copied) instead of a new one.
@@ -270,8 +273,8 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
 
     Returns (model, history) where history has "loss" per iteration, "val" entries
     ``(iteration, metrics dict)``, "best_iteration", "operating_point" (the kept
-    iterate's, as a dict; None with the arg-max criteria) and "params". Deterministic for a seed
-    on the CPU, for any number of cores and any load (``threads`` is fixed).
+    iterate's, as a dict; None with the arg-max criteria) and "params" (with the thread
+    count used). Deterministic on the CPU for a seed and a thread count, under any load.
     """
     from ..optional import torch_threads
 

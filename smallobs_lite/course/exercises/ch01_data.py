@@ -70,6 +70,12 @@ def _rings_of_every_obstacle(points, lidar_labels, distances):
     return r[0], r[1], tuple(rings.tolist())
 
 
+def _class_column(points, lidar_labels, distances):
+    """Column 0 (the class) read as the instance id."""
+    lab = np.asarray(lidar_labels)
+    return farthest_hit(points, lab[:, ::-1], distances)
+
+
 def _same_hit(got, expected, rtol, atol) -> bool:
     """None against None; else the same instance, distance and rings, the rings as any
     sequence of ints (a tuple, a list or the array np.unique returns)."""
@@ -126,5 +132,6 @@ register(Exercise(
                          "farthest one that a LiDAR point hits"),
      (_nearest_hit, "that is the nearest obstacle hit, not the farthest"),
      (_rings_of_every_obstacle, "those are the rings of every obstacle point; give the "
-                                "rings of the farthest obstacle's points only")],
+                                "rings of the farthest obstacle's points only"),
+     (_class_column, "column 0 of lidar_labels is the class; the instance id is column 1")],
     compare=_same_hit))
