@@ -805,7 +805,8 @@ def score_map(ax, scores: np.ndarray, centre, radius: int, half: int = TemporalP
                    interpolation="nearest")
     if threshold is not None and np.nanmax(scores) >= threshold:
         ax.contour(np.arange(w) + c0 + half, np.arange(h) + r0 + half, scores,
-                   levels=[threshold], colors="white", linewidths=1.0)
+                   levels=[threshold], colors="white", linewidths=1.6)
+        ax.plot([], [], color="white", lw=1.6, label=f"score >= {threshold:g}")
     if truth_uv is not None:
         _truth_ring(ax, truth_uv)
     if best_uv is not None:
@@ -823,7 +824,7 @@ def score_map(ax, scores: np.ndarray, centre, radius: int, half: int = TemporalP
 def template_matching(template: np.ndarray, image: np.ndarray, searches, *,
                       truth_uv=None, label: np.ndarray | None = None,
                       threshold: float | None = None, titles=("template", "current image"),
-                      figsize=(17, 4.2)):
+                      figsize=(17, 4.2), template_label: np.ndarray | None = None):
     """The template, the current image with the search windows, and one score map per
     search, all score maps with a colorbar and the obstacle's true position.
 
@@ -838,6 +839,8 @@ def template_matching(template: np.ndarray, image: np.ndarray, searches, *,
     label : optional current label image: obstacles (label >= 2) outlined.
     threshold : the acceptance score, outlined on the score maps.
     titles : titles of the template and image panels.
+    template_label : optional label patch under the template (the past frame's): its
+        obstacle pixels (label >= 2) are outlined in the template panel.
 
     Returns
     -------
@@ -851,6 +854,11 @@ def template_matching(template: np.ndarray, image: np.ndarray, searches, *,
     fig, axes = plt.subplots(1, 2 + n, figsize=figsize,
                              gridspec_kw={"width_ratios": [0.8, 1.6] + [1.25] * n})
     axes[0].imshow(template, interpolation="nearest")
+    if template_label is not None and np.any(np.asarray(template_label) >= 2):
+        axes[0].contour(np.asarray(template_label) >= 2, levels=[0.5], colors=OUTLINE_COLOUR,
+                        linewidths=1.3)
+        axes[0].plot([], [], color=OUTLINE_COLOUR, lw=1.3, label="obstacle pixels")
+        axes[0].legend(loc="lower left", fontsize=7, framealpha=0.7)
     axes[0].set_title(titles[0])
     axes[0].axis("off")
     ax = axes[1]
