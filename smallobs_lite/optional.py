@@ -38,14 +38,16 @@ def available_cores() -> int:
 
 #: torch's CPU threads for the segmenter's training and prediction by default: every core
 #: this process may use, so that a user waits least on the machine they have (on an idle
-#: 2-core machine two threads take 0.72x the time of one per training step and 0.77x per
-#: prediction: ``python -m smallobs_lite bench segmenter``). The promise is stated for
+#: 2-core machine two threads take 0.53x the time of one per training step and 0.63x per
+#: prediction: ``python -m smallobs_lite bench segmenter``; idle threads sleep rather than
+#: spin, ``OMP_WAIT_POLICY`` in ``smallobs_lite/__init__.py``, so that a busy machine costs
+#: little: with another job on one of 2 cores a step took 707 ms on two threads, 655 on
+#: one). The promise is stated for
 #: the count: **the same seed and the same thread count give the same network** (on one
 #: CPU kind and torch build); another count trains another, equally valid, network. The
 #: count is recorded in every checkpoint and run record, ``evaluate`` predicts with it,
 #: and ``--threads N`` (``TrainParams.threads``) reproduces a record made with N: the
-#: committed one was made with 2. On a machine shared with another job, fewer threads
-#: than cores avoid threads waiting for each other (``--threads 1``).
+#: committed one was made with 2.
 SEGMENTER_THREADS = available_cores()
 
 

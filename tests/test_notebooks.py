@@ -23,10 +23,11 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 #: why here (and cut its work for the suite, as numpy-tutorials do, not skip).
 #: The course data are made before the notebooks run (conftest.course_data_first, as
 #: `python -m smallobs_lite course-data` makes them for a learner). 06 then trains for
-#: about two minutes: the chapter's point is a real, if small, training run. torch runs on
-#: one thread (TORCH_THREADS): with torch's two threads and another job on one of the 2
-#: cores, 06 ran for more than 12 min; on one thread it took 187 s (training cell 111 s)
-#: beside that job and 158 s idle. 06 gets 600 s for the notebook.
+#: about two minutes: the chapter's point is a real, if small, training run, on every
+#: core (TrainParams.threads). Spinning torch threads beside another job once made 06 run
+#: for more than 12 min; with idle threads sleeping (OMP_WAIT_POLICY, set by the package)
+#: a training step on two threads beside such a job takes 1.1x one thread's. 06 gets
+#: 600 s for the notebook.
 LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 600}
 #: A code cell that draws: it shows a figure, calls a plotting helper of the package or
 #: draws an image (a widget cell shows a widget instead, and is not one).
