@@ -112,11 +112,12 @@ def show_image_and_labels(image: np.ndarray, label: np.ndarray, alpha: float = 0
 
 
 def projection_before_after(image: np.ndarray, label: np.ndarray, points: np.ndarray,
-                            calib: Calibration, extrinsics: dict, sigma: float = 5.0):
+                            calib: Calibration, extrinsics: dict, params=None):
     """One panel per named ``T_cam_lidar`` in ``extrinsics``: the confidence map of
     ``points`` projected with it over the image (:func:`map_overlay`, the obstacles
-    outlined), all panels zoomed on the same box around the maps and the obstacles.
-    Returns the figure.
+    outlined), all panels zoomed on the same box around the maps and the obstacles;
+    ``params`` the map's :class:`~smallobs_lite.params.ConfidenceParams` (the paper's by
+    default). Returns the figure.
 
     Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
     """
@@ -124,7 +125,7 @@ def projection_before_after(image: np.ndarray, label: np.ndarray, points: np.nda
 
     plt = _plt()
     n = len(extrinsics)
-    maps = {name: confidence_map(points, calib, sigma=sigma, T_cam_lidar=T)
+    maps = {name: confidence_map(points, calib, params, T_cam_lidar=T)
             for name, T in extrinsics.items()}
     box = zoom_box(np.max(list(maps.values()), axis=0), label, aspect=16 / 9)
     fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4), squeeze=False, layout="constrained")
