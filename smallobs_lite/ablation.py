@@ -1057,6 +1057,10 @@ def _point_tables(record: dict) -> list[str]:
         lines += ["", "## IDR by distance band (mean over seeds)", "",
                   "| row | " + " | ".join(f"{b} ({k})" for b, k in zip(bands, n, strict=True))
                   + " |", "|---|" + "---|" * len(bands)] + rows
+        rest = len(record.get("instances") or []) - sum(n)
+        if rest > 0:
+            lines += ["", f"{rest} instance-frame(s) beyond {bands[-1].split('-')[-1]} lie in "
+                      "no band."]
     lines += ["", "## Operating points (chosen on validation; mean over seeds)", "",
               "| row | threshold | min component px | val IDR | val false / frame |",
               "|---|---|---|---|---|"]
@@ -1068,7 +1072,7 @@ def _point_tables(record: dict) -> list[str]:
              ("val_false_per_frame", 2))) + " |")
     lines += ["", "## The same networks at their arg-max (the earlier protocol)", "",
               "Every instance, detected when at least 20 % of its own pixels are predicted "
-              "obstacle (the course's reading of the paper's 20 % rule, chapter 06), "
+              "obstacle (the course's reading of the paper's 20 % rule, chapter 07), "
               "predictions upsampled nearest: what the record reported before it scored at "
               "operating points.", "",
               "| row | IDR | iFDR | PDR | mIoU |", "|---|---|---|---|---|"]

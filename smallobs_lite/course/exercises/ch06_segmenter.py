@@ -66,6 +66,11 @@ def _kernel_axis(w_rgb):
     return np.concatenate([w, np.zeros_like(w[..., :1])], axis=-1)
 
 
+def _copied_red(w_rgb):
+    w = np.asarray(w_rgb)
+    return np.concatenate([w, w[:, :1]], axis=1)
+
+
 def _rescaled(w_rgb):
     w = np.asarray(w_rgb)
     return np.concatenate([w * 0.75, np.zeros_like(w[:, :1])], axis=1)
@@ -74,6 +79,16 @@ def _rescaled(w_rgb):
 def _inverse_frequency(pixel_counts, c=1.02):
     n = np.asarray(pixel_counts, float)
     return n.sum() / n
+
+
+def _log10(pixel_counts, c=1.02):
+    n = np.asarray(pixel_counts, float)
+    return 1.0 / np.log10(c + n / n.sum())
+
+
+def _normalised(pixel_counts, c=1.02):
+    w = class_weights(pixel_counts, c)
+    return w / w.sum()
 
 
 def _counts_not_shares(pixel_counts, c=1.02):
@@ -114,6 +129,8 @@ register(Exercise(
                     "channels are axis 1 (out, in, kh, kw), so the result is (out, 4, kh, kw)"),
      (_kernel_axis, "the zeros were added along the last axis, a kernel column: the input "
                     "channels are axis 1 (out, in, kh, kw)"),
+     (_copied_red, "the new channel copies a colour filter: the map then changes the output "
+                   "from the first step; start it at zero"),
      (_rescaled, "the RGB filters are rescaled: keep them as they are, the new channel "
                  "adds nothing at the start")]))
 
@@ -128,4 +145,6 @@ register(Exercise(
      ("another c", (np.array([5.0e5, 4.0e5, 1.0e5]), 1.1))],
     [(_inverse_frequency, "plain inverse frequency weights obstacles a thousand times: use "
                           "1 / ln(c + p)"),
-     (_counts_not_shares, "p is the share of the pixels (counts / total), not the count")]))
+     (_counts_not_shares, "p is the share of the pixels (counts / total), not the count"),
+     (_log10, "ln is the natural logarithm (np.log), not log10"),
+     (_normalised, "the weights are 1 / ln(c + p) as they are, not normalised to sum to 1")]))

@@ -151,7 +151,7 @@ register(Exercise(
      ("two obstacles touching at a corner", (_PRED_DIAG, _LABEL_DIAG)),
      ("a small obstacle inside a large predicted blob", (_PRED_BLOB, _LABEL_BLOB))],
     [(_pixel_rate, "that is the pixel detection rate (PDR) of the frame: count instances"),
-     (_paper_reading, "that is the paper's own wording (Sec. IV: detected when more than "
+     (_paper_reading, "that is the paper's own wording (Sec. V-A: detected when more than "
                       "20 % of the pixels of a *predicted* obstacle overlap the instance), "
                       "a fair reading of it; this exercise asks for the course's reading, "
                       "as the authors' evaluation code: at least min_overlap of the "
