@@ -973,7 +973,7 @@ def observability_bars(analyses: dict, min_shift_px: float, figsize=(12, 3.4)):
     a1.axhline(min_shift_px, color="k", lw=0.8, ls="--", label=f"weak below {min_shift_px:g} px")
     a1.set_yscale("log")
     a1.set_xticks(range(6))
-    a1.set_xlabel("singular direction (most to least observable)")
+    a1.set_xlabel("singular direction (by singular value: most to least observable)")
     a1.set_ylabel("largest point shift [px]\nper 0.1° / 2 cm step")
     a1.legend(fontsize=8)
     a2.set_yscale("log")
@@ -981,7 +981,9 @@ def observability_bars(analyses: dict, min_shift_px: float, figsize=(12, 3.4)):
     short = [n.split(" (")[0].replace("translation ", "t") for n in XI_NAMES]
     a2.set_xticklabels([f"{s}\n[{'cm' if i < 3 else 'deg'}]" for i, s in enumerate(short)],
                        fontsize=8)
-    a2.axhline(0.1, color="tab:gray", lw=0.8, ls=":", label="0.1 (deg or cm)")
+    # The targets, each over its own axes: 2 cm for translations (first three), 0.1 deg.
+    a2.hlines(2.0, -0.5, 2.5, color="tab:gray", lw=1.0, ls=":", label="target: 2 cm")
+    a2.hlines(0.1, 2.5, 5.5, color="k", lw=1.0, ls="--", label="target: 0.1°")
     a2.set_ylabel("1σ per px of noise")
     a2.legend(fontsize=8)
     fig.tight_layout()
