@@ -270,6 +270,9 @@ def _bench_segmenter(frames: int, repeats: int, threads: int) -> dict[str, float
 def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str, float]:
     """Median per-frame seconds of the synthetic generator: raycast, shading, writing, total.
 
+    ``total`` is the main thread's time per frame, waits for the writer included; writing
+    runs on a second thread beside the next frame's rendering, so it is not part of the sum.
+
     Each repeat writes one ``tiny``-preset sequence of ``frames`` frames into a temporary
     folder; the first ``warmup`` frames of each repeat (scene build, caches) are excluded.
     """
@@ -299,8 +302,10 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         r = bench_synth(frames, repeats)
         print(f"synth, full 1280x720 frame + VLP-16 scan + labels, {cores} cores, median of "
               f"{frames * repeats} frames:")
-        for k in ("raycast", "shading", "writing"):
+        for k in ("raycast", "shading"):
             print(f"  {k:<8} {r[k] * 1e3:7.1f} ms")
+        print(f"  writing  {r['writing'] * 1e3:7.1f} ms  (on a second thread, beside the next "
+              "frame's rendering)")
         print(f"  total    {r['total'] * 1e3:7.1f} ms  ->  {1.0 / r['total']:.1f} frames/s")
         return 0
     if what == "lidar":

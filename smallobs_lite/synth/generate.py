@@ -32,6 +32,7 @@ import json
 import os
 import shutil
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -195,6 +196,11 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
+    # Frames are encoded and written on a second thread while the next one renders (PNG
+    # encoding and file writes release the interpreter); at most two wait, and a write
+    # error surfaces at the next frame. The bytes are the same as written inline.
+    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="smallobs-write")
+    pending: list = []
     try:
         calib.save(tmp / "calib.json")
         odo = np.eye(4)
@@ -220,15 +226,19 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
             scan = simulate_vlp16(world, T_true, frame_rng, VLP16())
             t_lidar = time.perf_counter() - t_ray
             cam = render_camera(world, T_true @ T_lidar_cam, K, 1280, 720, timings=tim)
-            _write_frame(tmp, k, spec.image_ext, cam, scan, _odometry_vector(odo),
-                         _odometry_vector(T_true), timing,
-                         labelled=k % spec.label_stride == 0)
+            pending.append(writer.submit(_write_frame, tmp, k, spec.image_ext, cam, scan,
+                                         _odometry_vector(odo), _odometry_vector(T_true),
+                                         timing, labelled=k % spec.label_stride == 0))
+            while len(pending) > 2:
+                pending.pop(0).result()
             if timing is not None:
                 timing.raycast.append(tim["raycast"] + t_lidar)
                 timing.shading.append(tim["shading"])
                 timing.total.append(time.perf_counter() - t_frame)
             if progress is not None:
                 progress.update(1)
+        for f in pending:
+            f.result()
         obstacles = [o.to_dict() for o in world.obstacles]
         atomic_write_bytes(truth_path(tmp, "obstacles"),
                            (json.dumps(obstacles, indent=1) + "\n").encode())
@@ -256,8 +266,11 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
         if old is not None:
             shutil.rmtree(old)
     except BaseException:
+        writer.shutdown(wait=True, cancel_futures=True)  # nothing writes into tmp any more
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        writer.shutdown(wait=True)
     return dest
 
 
