@@ -216,7 +216,7 @@ def birds_eye(points: np.ndarray, point_labels: np.ndarray | None = None, extent
         if calib is not None:
             handles.append(Line2D([], [], ls="--", color="w", lw=0.8,
                                   label="camera field of view"))
-        ax.legend(handles=handles, loc="lower right", fontsize=8, facecolor="0.3",
+        ax.legend(handles=handles, loc="lower left", fontsize=8, facecolor="0.3",
                   labelcolor="w", framealpha=0.8)
     ax.set_facecolor("0.1")
     ax.set_aspect("equal")
