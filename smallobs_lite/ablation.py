@@ -1000,7 +1000,24 @@ def _point_intro(record: dict) -> str:
             f"obstacles.")
 
 
-def _point_rows(res: dict, rows: list) -> list[str]:
+_POINT_METRICS = ("idr", "false_per_frame", "ifdr", "pdr", "miou", "idr_beyond")
+
+
+def _on_seeds(entry: dict, seeds: set) -> dict:
+    """A result row's metrics over only the runs of ``seeds`` (mean and std as in the row)."""
+    runs = [r for r in entry["runs"] if r.get("seed") in seeds]
+    out = dict(entry)
+    for k in _POINT_METRICS:
+        v = np.array([r.get(k, np.nan) for r in runs], dtype=float)
+        out[k] = {"mean": float(np.mean(v)) if len(v) else float("nan"),
+                  "std": float(np.std(v)) if len(v) else float("nan"),
+                  "values": v.tolist()}
+    return out
+
+
+def _point_rows(res: dict, rows: list, seeds: set | None = None) -> list[str]:
+    """One table's rows; with ``seeds``, every row read on those seeds only (a row of one
+    seed has no spread, and shows none)."""
     out = ["| method | IDR | false / frame | iFDR | PDR | mIoU | IDR beyond reach | "
            "paper IDR / iFDR / PDR / mIoU |", "|---|---|---|---|---|---|---|---|"]
     for lab, c in rows:
@@ -1008,8 +1025,10 @@ def _point_rows(res: dict, rows: list) -> list[str]:
         sigma = res[c].get("params", {}).get("confidence", {}).get("sigma")
         if sigma is not None and "σ" in lab:
             lab = re.sub(r"σ [0-9.]+", f"σ {sigma:g}", lab)
-        cells = [_pm(res[c], k) for k in ("idr", "false_per_frame", "ifdr", "pdr", "miou",
-                                           "idr_beyond")]
+        entry = res[c] if seeds is None else _on_seeds(res[c], seeds)
+        one = len(entry["idr"].get("values", [])) == 1
+        cells = [(f"{entry[k]['mean']:.3f}" if one and np.isfinite(entry[k]["mean"])
+                  else _pm(entry, k)) for k in _POINT_METRICS]
         out.append(f"| {lab} | " + " | ".join(cells) + f" | {paper} |")
     return out
 
@@ -1108,12 +1127,24 @@ def format_tables(record: dict) -> str:
         if not rows:
             continue
         if point:
-            lines += [f"## {title}", ""] + _point_rows(res, rows) + [""]
             counts = sorted({len(res[c]["runs"]) for _, c in rows})
+            shared = None
             if len(counts) > 1:
-                lines += [f"Rows here average {' or '.join(map(str, counts))} seeds: compare "
-                          "them by the paired differences below, taken over the seeds "
-                          "both rows trained.", ""]
+                # A mean over five seeds beside one seed's value would compare seeds, not
+                # rows: every row is read on the seeds all of them trained.
+                shared = set.intersection(*({r.get("seed") for r in res[c]["runs"]}
+                                            for _, c in rows))
+            lines += [f"## {title}", ""] + _point_rows(res, rows, shared) + [""]
+            if shared is not None:
+                more = [(lab, c) for lab, c in rows if len(res[c]["runs"]) > len(shared)]
+                names = ", ".join(sorted(str(x) for x in shared))
+                lines += [f"Every row here is read on seed{'s' * (len(shared) > 1)} {names}, "
+                          + ("the one seed" if len(shared) == 1 else "the seeds")
+                          + " every row trained"
+                          + "".join(f"; {lab} over its {len(res[c]['runs'])} seeds: IDR "
+                                    f"{_pm(res[c], 'idr')} (Table 1)" for lab, c in more)
+                          + ". Compare rows by the paired differences below, taken over "
+                          "the seeds both rows trained.", ""]
             continue
         lines += [f"## {title}", "",
                   "| method | IDR | iFDR | PDR | mIoU | paper IDR / iFDR / PDR / mIoU |",

@@ -326,3 +326,23 @@ def test_the_record_command_always_names_its_thread_count():
     legacy = {k: v for k, v in rec["settings"].items()}
     legacy["train"] = {k: v for k, v in rec["settings"]["train"].items() if k != "threads"}
     assert _command(legacy).endswith("--threads 1") or " --threads 1 " in _command(legacy)
+
+
+def test_a_table_mixing_seed_counts_reads_every_row_on_the_shared_seeds():
+    """Table 4 holds one-seed rows beside Table 1's five-seed Geometric row: a five-seed
+    mean beside seed 0's value would compare seeds, not detectors (in the committed record
+    Geometric is 0.259 over five seeds, 0.374 on seed 0, RANSAC 0.361 on seed 0)."""
+    from smallobs_lite.data.paths import REPO_ROOT
+
+    record = json.loads((REPO_ROOT / "results" / "ablation.json").read_text())
+    res = record["results"]
+    seed0 = next(r for r in res["rgb+cm"]["runs"] if r["seed"] == 0)
+    table4 = format_tables(record).split("## Table 4")[1].split("## ")[0]
+    geo = next(line for line in table4.splitlines() if line.startswith("| Geometric |"))
+    assert geo.split(" | ")[1] == f"{seed0['idr']:.3f}"
+    assert f"{res['rgb+cm']['idr']['mean']:.3f} ± " not in geo
+    assert "± 0.000" not in table4  # one seed has no spread to show
+    assert "read on seed 0" in table4 and "over its 5 seeds: IDR " in table4
+    # A table whose rows all trained the same seeds keeps its means and spreads.
+    table1 = format_tables(record).split("## Table 1")[1].split("## ")[0]
+    assert f"{res['rgb+cm']['idr']['mean']:.3f} ± {res['rgb+cm']['idr']['std']:.3f}" in table1
