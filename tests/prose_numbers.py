@@ -7,7 +7,7 @@ The rule (stated for authors in ``notebooks/README.md``, "Numbers in the prose")
   LaTeX, links and HTML tags: decimals (``0.26``), numbers with thousands separators
   (``1,746``) and integers of 10 or more. Integers below 10 are counting words ("two
   rows", "chapter 5") and are not checked; nor are a heading's section numbers or the
-  reading-time line (``*Time: …*``).
+  reading-time line (``*Time: …*``), nor a citation's year ("Paszke et al. 2016").
 * **Matched against** every number in the chapter's outputs (printed text, displayed
   markdown or HTML), every number in its code cells (a parameter the chapter sets) and
   the package's parameter defaults (``python -m smallobs_lite params --json``).
@@ -53,6 +53,7 @@ def _strip(markdown: str) -> str:
     s = re.sub(r"<[^>]+>", " ", s)
     s = re.sub(r"^\s*#+\s*[\d.]*", "", s, flags=re.M)        # heading numbers
     s = re.sub(r"^\s*\*Time:.*$", "", s, flags=re.M)        # reading-time estimate
+    s = re.sub(r"\bet al\.,? \(?\d{4}\)?", "et al.", s)       # a citation's year
     return s
 
 

@@ -41,6 +41,9 @@ def test_a_sourced_number_is_not_checked_and_an_unsourced_one_is():
     # The source must be in the same sentence: the next one is checked.
     bad = unsourced_numbers(_nb("The paper reports 0.39. Ours is 0.41.", out))
     assert [q for _, q, _ in bad] == ["0.41"]
+    # A citation's year is not a measurement; a number after it in the sentence still is.
+    cited = unsourced_numbers(_nb("ENet (Paszke et al. 2016) weighs classes by 1.02.", out))
+    assert [q for _, q, _ in cited] == ["1.02"]
     # A code span that is not a command or a file is not a source.
     assert [q for _, q, _ in unsourced_numbers(_nb("`d_th` gives 0.83 here.", out))] == ["0.83"]
 
