@@ -105,7 +105,9 @@ def test_temporal_matches_carry_a_reason_and_all_three_are_drawn():
     assert seen == set(TemporalExplorer.REASONS)
     assert ex.figure() is fig  # updated in place, not rebuilt
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert len(legend) == 4 and "obstacle (ground truth)" in legend
+    assert legend[:4] == [*TemporalExplorer._LEGEND.values(), "obstacle (ground truth)"]
+    ringed = any(ln.get_gid() == "small-obstacle-ring" for ln in ex._ax_i.lines)
+    assert legend[4:] == (["small obstacle, ringed"] if ringed else [])
     assert ex.box is not None  # zoomed onto the matches
     assert TemporalExplorer.reason({"accepted": False, "score": None}, 0.9) == "score too low"
     assert TemporalExplorer.reason({"accepted": False, "score": 0.95}, 0.9) == \
@@ -165,3 +167,32 @@ def test_an_update_draws_what_a_whole_redraw_draws_and_the_map_is_zoomed():
     ys, xs = np.nonzero(ex.frame.label >= 2)
     assert x0 <= xs.min() and xs.max() <= x1 and y0 <= ys.min() and ys.max() <= y1
     assert (x1 - x0 + 1) < ex.calib.width and "zoom" in ex._ax_c.get_title()
+
+
+def test_an_obstacle_of_a_few_pixels_is_ringed_and_the_legend_says_so():
+    """A far obstacle of 4 x 3 px outlined on a whole frame is a dot: it gets a ring of
+    fixed size, at its centre; a large one keeps its outline alone."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from smallobs_lite.course import plotting
+
+    label = np.zeros((720, 1280), np.uint8)
+    label[100:103, 200:204] = 2   # 4 x 3 px: below 1/60 of 1280
+    label[400:480, 600:700] = 2   # 100 x 80 px
+    fig, ax = plt.subplots()
+    plotting.outline_obstacles(ax, label)
+    rings = [ln for ln in ax.lines if ln.get_gid() == plotting.RING_GID]
+    assert len(rings) == 1
+    assert np.allclose(rings[0].get_xydata(), [[201.5, 101.0]])
+    labels = [h.get_label() for h in plotting.outline_legend_handles(ax)]
+    assert labels == ["obstacle (ground truth)", "small obstacle, ringed"]
+    # Zoomed onto the small one, it is no longer small: no ring.
+    fig2, ax2 = plt.subplots()
+    plotting.outline_obstacles(ax2, label, zoom=(190, 90, 215, 112))
+    assert not [ln for ln in ax2.lines if ln.get_gid() == plotting.RING_GID]
+    assert len(plotting.outline_legend_handles(ax2)) == 1
+    plt.close(fig)
+    plt.close(fig2)

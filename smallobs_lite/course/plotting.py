@@ -34,6 +34,7 @@ __all__ = [
     "CLASS_COLOURS",
     "OUTLINE_COLOUR",
     "zoom_box",
+    "outline_legend_handles",
     "outline_obstacles",
     "overlay_rgba",
     "map_overlay",
@@ -420,7 +421,15 @@ def prediction_grid(images, maps, preds, labels, titles=None, figsize=None):
                 ax.set_ylabel(titles[r])
             ax.set_xticks([])
             ax.set_yticks([])
-    fig.tight_layout()
+    outlined = [axes[r, 1] for r in range(n) if labels[r] is not None and maps[r] is not None]
+    if outlined:
+        ringed = next((a for a in outlined if any(ln.get_gid() == RING_GID for ln in a.lines)),
+                      outlined[0])
+        fig.legend(handles=outline_legend_handles(ringed, lw=0.6), loc="lower center",
+                   ncol=2, fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0.3 / (2.6 * n), 1, 1))
+    else:
+        fig.tight_layout()
     return fig
 
 
@@ -689,16 +698,28 @@ def overlay_rgba(cmap: np.ndarray, colormap: str = "magma") -> np.ndarray:
     return rgba
 
 
+#: An obstacle smaller than this share of the shown box's larger side is also ringed
+#: (its outline alone would be a dot at the figure's size).
+RING_BELOW = 1 / 60
+#: The ``gid`` of those rings, so that a legend can say what they are.
+RING_GID = "small-obstacle-ring"
+
+
 def outline_obstacles(ax, label: np.ndarray, zoom=None, colour: str = OUTLINE_COLOUR,
-                      lw: float = 1.3):
+                      lw: float = 1.3, ring_below: float | None = RING_BELOW):
     """Draw the outline of the ground-truth obstacles on ``ax``.
 
     ``label`` is an (H, W) label image (obstacles: values >= 2) or a boolean obstacle
     mask, e.g. ``instance_image(seq, k) > 0``. ``zoom`` (x0, y0, x1, y1) limits the drawing
-    to that box. Returns the contour set (None when no obstacle is in the box).
+    to that box. An obstacle whose extent is below ``ring_below`` of the box's larger side
+    (of the image without a box) is also marked by an open ring of fixed size around it,
+    so that far obstacles of a few pixels stay visible; ``None`` draws outlines only.
+    Returns the contour set (None when no obstacle is in the box).
 
     Explained in ``notebooks/03_confidence_maps.ipynb``.
     """
+    import cv2
+
     lab = np.asarray(label)
     rs, cs, _ = _crop(zoom, lab.shape)
     mask = (lab[rs, cs] >= 2) if lab.dtype != bool else lab[rs, cs]
@@ -709,7 +730,31 @@ def outline_obstacles(ax, label: np.ndarray, zoom=None, colour: str = OUTLINE_CO
     m = np.pad(mask.astype(np.float32), 1)
     x = np.arange(cs.start - 1, cs.start - 1 + m.shape[1])
     y = np.arange(rs.start - 1, rs.start - 1 + m.shape[0])
-    return ax.contour(x, y, m, levels=[0.5], colors=[colour], linewidths=lw)
+    cs_set = ax.contour(x, y, m, levels=[0.5], colors=[colour], linewidths=lw)
+    if ring_below is not None:
+        limit = ring_below * max(mask.shape)
+        n, _, stats, centres = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+        small = [k for k in range(1, n)
+                 if max(stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]) < limit]
+        if small:
+            ax.plot(centres[small, 0] + cs.start, centres[small, 1] + rs.start, "o",
+                    mfc="none", mec=colour, ms=11, mew=max(lw, 1.0), ls="none", gid=RING_GID)
+    return cs_set
+
+
+def outline_legend_handles(ax, lw: float = 1.3) -> list:
+    """Legend handles for what :func:`outline_obstacles` drew on ``ax``: the outline, and
+    the ring of small obstacles where it drew one.
+
+    Explained in ``notebooks/03_confidence_maps.ipynb``.
+    """
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=OUTLINE_COLOUR, lw=lw, label="obstacle (ground truth)")]
+    if any(line.get_gid() == RING_GID for line in ax.lines):
+        handles.append(Line2D([], [], marker="o", mfc="none", mec=OUTLINE_COLOUR, ms=8,
+                              ls="none", label="small obstacle, ringed"))
+    return handles
 
 
 def map_overlay(ax, image: np.ndarray, cmap: np.ndarray, label: np.ndarray | None = None,
@@ -739,7 +784,6 @@ def map_overlay(ax, image: np.ndarray, cmap: np.ndarray, label: np.ndarray | Non
     aggregation).
     """
     import matplotlib
-    from matplotlib.lines import Line2D
 
     rs, cs, extent = _crop(zoom, np.shape(image))
     ax.imshow(np.asarray(image)[rs, cs], extent=extent, interpolation="nearest")
@@ -748,9 +792,8 @@ def map_overlay(ax, image: np.ndarray, cmap: np.ndarray, label: np.ndarray | Non
     if label is not None:
         outline_obstacles(ax, label, zoom)
         if legend:
-            ax.legend(handles=[Line2D([], [], color=OUTLINE_COLOUR, lw=1.3,
-                                      label="obstacle (ground truth)")],
-                      loc="lower left", fontsize=8, framealpha=0.7)
+            ax.legend(handles=outline_legend_handles(ax), loc="lower left", fontsize=8,
+                      framealpha=0.7)
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     if zoom is None:

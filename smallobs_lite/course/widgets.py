@@ -326,6 +326,9 @@ class BreakpointExplorer(_FigureWidget):
                self._ax_i.title, self._im]
         if self._outlines is not None:
             out.append(self._outlines)
+            from .plotting import RING_GID
+
+            out += [ln for ln in self._ax_c.lines if ln.get_gid() == RING_GID]
         return out + [self._ax_c.title]
 
     def _static_key(self):
@@ -521,7 +524,7 @@ class TemporalExplorer(_FigureWidget):
         from matplotlib.colors import Normalize
         from matplotlib.lines import Line2D
 
-        from .plotting import OUTLINE_COLOUR, outline_obstacles, overlay_rgba
+        from .plotting import outline_legend_handles, outline_obstacles, overlay_rgba
 
         self.recompute()
         calib = self.seq.calibration
@@ -558,8 +561,7 @@ class TemporalExplorer(_FigureWidget):
                           mfc="none", mec=st.get("edgecolors", st.get("c")),
                           label=self._LEGEND[r]) for r, st in self._STYLE.items()]
         if self.label is not None:
-            handles.append(Line2D([], [], color=OUTLINE_COLOUR, lw=1.3,
-                                  label="obstacle (ground truth)"))
+            handles += outline_legend_handles(self._ax_i)
         fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8,
                    frameon=False)
         self._fig = fig
