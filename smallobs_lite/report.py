@@ -72,7 +72,13 @@ def _caption(img: np.ndarray, text: str) -> None:
     """White text on a dark band across the top: readable on a white sky too."""
     import cv2
 
-    font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.6, 2
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    width = img.shape[1]
+    # As large as fits the width (up to 1.1 at 1280 px): a figure that shows the image at
+    # half its size still shows a legible line.
+    w1 = cv2.getTextSize(text, font, 1.0, 2)[0][0]
+    scale = max(0.4, min(1.1 * width / 1280, 0.97 * (width - 20) / max(w1, 1)))
+    thick = 2 if scale >= 0.5 else 1
     (w, h), base = cv2.getTextSize(text, font, scale, thick)
     band = img[:h + base + 14]
     band[:] = (band.astype(np.float32) * 0.35).astype(np.uint8)
