@@ -86,14 +86,15 @@ def format_lidar_table(results: dict[str, dict]) -> str:
     """A plain-text table: precision, recall and hit rate (of hittable instances) by band."""
     names = list(results)
     bands = [b["band"] for b in results[names[0]]["bands"]]
-    head = f"{'detector':<22}{'precision':>10}{'recall':>8}" + "".join(f"{b:>10}" for b in bands)
+    w = max(22, *(len(n) + 2 for n in names))  # the longest detector name sets the column
+    head = f"{'detector':<{w}}{'precision':>10}{'recall':>8}" + "".join(f"{b:>10}" for b in bands)
     lines = [head, "-" * len(head)]
     for n in names:
         r = results[n]
         cells = "".join(f"{b['rate_hittable']:>10.2f}" if b["hittable"] else f"{'-':>10}"
                         for b in r["bands"])
-        lines.append(f"{n:<22}{r['precision']:>10.2f}{r['recall']:>8.2f}{cells}")
+        lines.append(f"{n:<{w}}{r['precision']:>10.2f}{r['recall']:>8.2f}{cells}")
     first = results[names[0]]["bands"]
     counts = ["{}/{}".format(b["hittable"], b["visible"]) for b in first]
-    lines.append(f"{'(hittable / visible)':<40}" + "".join(f"{c:>10}" for c in counts))
+    lines.append(f"{'(hittable / visible)':<{w + 18}}" + "".join(f"{c:>10}" for c in counts))
     return "\n".join(lines)
