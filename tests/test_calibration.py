@@ -18,6 +18,7 @@ from smallobs_lite.extrinsics.refine import (
     extrinsic_error,
     hausdorff_loss,
     make_samples,
+    pack_samples,
     perturb,
     refine_extrinsics,
 )
@@ -82,6 +83,19 @@ def test_rotation_map_matches_scipy_and_has_finite_gradient_at_zero():
     loss.backward()
     assert torch.isfinite(w.grad).all() and torch.isfinite(nu.grad).all()
     assert w.grad.abs().sum() > 0
+
+
+def test_packed_once_the_loss_is_the_lists_at_every_pose():
+    """Chapter 05 packs its samples once for a 303-point landscape: the same values as
+    packing them per call, for every loss kind."""
+    samples = box_scene(T_TRUE, seed=3)
+    packed = pack_samples(samples, CAM)
+    assert packed.n == len(samples)
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        T = perturb(T_TRUE, rng, 2.0, 10.0)
+        for kind in ("hard", "smooth", "mean"):
+            assert hausdorff_loss(packed, CAM, T, kind) == hausdorff_loss(samples, CAM, T, kind)
 
 
 def test_hard_loss_matches_scipy_directed_hausdorff():

@@ -47,7 +47,8 @@ from .observability import Observability, observability
 __all__ = [
     "LOSSES", "CalibSample", "RefineResult", "make_samples", "edge_sample", "pool_samples",
     "same_rig", "extrinsic_error",
-    "axis_errors", "perturb", "hausdorff_loss", "Objective", "refine_extrinsics",
+    "axis_errors", "perturb", "pack_samples", "hausdorff_loss", "Objective",
+    "refine_extrinsics",
 ]
 
 
@@ -408,6 +409,19 @@ def _as_T(T):
     return (torch.as_tensor(np.asarray(T, dtype=np.float64)) if as_float else T), as_float
 
 
+def pack_samples(samples, calib: Calibration) -> PackedSamples:
+    """The obstacle samples of ``samples`` (a list of CalibSample; road-edge samples are
+    left out) packed once for :func:`hausdorff_loss`: each mask's crop and distance
+    transform in flat tensors. Evaluating the loss many times (a landscape, a sweep) on
+    the packed samples gives the same values as on the list, without re-packing per call.
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb`` (section 3).
+    """
+    _, width, height = _camera(calib)
+    return PackedSamples([s for s in samples if s.kind != "edge"], width, height,
+                         distortion=getattr(calib, "distortion", None))
+
+
 def hausdorff_loss(samples, calib: Calibration, T, kind: str = "hard",
                    beta: float = RefineParams.beta):
     """Mean over samples of the per-sample reduction (``hard`` = directed Hausdorff) [px].
@@ -417,10 +431,8 @@ def hausdorff_loss(samples, calib: Calibration, T, kind: str = "hard",
     """
     if kind not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {kind!r}")
-    K, width, height = _camera(calib)
-    packed = samples if isinstance(samples, PackedSamples) else \
-        PackedSamples([s for s in samples if s.kind != "edge"], width, height,
-                      distortion=getattr(calib, "distortion", None))
+    K, _, _ = _camera(calib)
+    packed = samples if isinstance(samples, PackedSamples) else pack_samples(samples, calib)
     Tt, as_float = _as_T(T)
     Kt = import_torch().as_tensor(np.asarray(K, dtype=np.float64))
     loss = packed.reduce(packed.terms(Kt, Tt, extras=False).hausdorff, kind, beta)
