@@ -28,12 +28,28 @@ __all__ = ["import_open3d", "import_torch", "has_numba", "torch_device", "torch_
 TORCH_THREADS = 1
 
 
+def _cgroup_cpus(path: str = "/sys/fs/cgroup/cpu.max") -> int | None:
+    """The CPUs a cgroup v2 quota allows (``cpu.max``: "QUOTA PERIOD", or "max"), rounded
+    up; None without a quota or where the file cannot be read."""
+    try:
+        quota, period = open(path, encoding="ascii").read().split()[:2]
+        if quota == "max":
+            return None
+        return max(1, -(-int(quota) // int(period)))
+    except (OSError, ValueError):
+        return None
+
+
 def available_cores() -> int:
-    """The CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where
-    the platform has none)."""
+    """The CPU cores this process may run on: its affinity mask (``os.cpu_count()`` where
+    the platform has none), capped by a container's CPU quota (cgroup v2 ``cpu.max``: a
+    ``--cpus=2`` container on a 64-core host has 2, not 64)."""
     if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
+        n = max(1, len(os.sched_getaffinity(0)))
+    else:
+        n = max(1, os.cpu_count() or 1)
+    quota = _cgroup_cpus()
+    return n if quota is None else min(n, quota)
 
 
 #: torch's CPU threads for the segmenter's training and prediction by default: every core

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -208,3 +210,21 @@ def test_reference_checkpoints_classify_the_samples_alike_on_another_cpu(tmp_pat
         a, b = here[c], narrowed[c]
         assert a.shape == b.shape == (24, 180, 320)
         assert np.count_nonzero(a != b) <= 1e-4 * a.size, c
+
+
+def test_a_containers_cpu_quota_caps_the_default_thread_count(tmp_path, monkeypatch):
+    """A --cpus=2 container on a many-core host: the affinity mask shows every core, the
+    cgroup's cpu.max the two the quota allows (rounded up); no quota, or no file, leaves
+    the affinity count."""
+    from smallobs_lite import optional
+
+    f = tmp_path / "cpu.max"
+    for text, want in (("200000 100000\n", 2), ("150000 100000\n", 2), ("50000 100000", 1),
+                       ("max 100000\n", None), ("garbage", None)):
+        f.write_text(text)
+        assert optional._cgroup_cpus(str(f)) == want, text
+    assert optional._cgroup_cpus(str(tmp_path / "absent")) is None
+    monkeypatch.setattr(optional, "_cgroup_cpus", lambda: 1)
+    assert optional.available_cores() == 1
+    monkeypatch.setattr(optional, "_cgroup_cpus", lambda: None)
+    assert optional.available_cores() == len(os.sched_getaffinity(0))
