@@ -45,7 +45,6 @@ from pathlib import Path
 import numpy as np
 
 from .data.truth import has_truth
-from .optional import TORCH_THREADS
 from .params import LidarParams, MethodParams, RefineParams, TrainParams
 
 __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
@@ -858,9 +857,11 @@ def _command(s: dict) -> str:
     for key, flag in (("iters", "--iters"), ("eval_every", "--eval-every")):
         if t.get(key) != getattr(d.train, key):
             cmd += f" {flag} {t[key]}"
-    # Always: the default is the machine's core count, and another count trains other
-    # networks (a record made before the field trained on one thread).
-    cmd += f" --threads {t.get('threads', TORCH_THREADS)}"
+    # Always when recorded: the default is the machine's core count, and another count
+    # trains other networks. A record made before the field trained on torch's default
+    # count of its machine, which it does not say (format_tables notes it).
+    if t.get("threads") is not None:
+        cmd += f" --threads {t['threads']}"
     if s.get("calibration", "per-sequence") != d.calibration:
         cmd += f" --calibration {s.get('calibration', 'per-sequence')}"
     for key, flag in (("calib_frames", "--calib-frames"), ("max_frames", "--max-frames")):
@@ -1009,8 +1010,9 @@ def _on_seeds(entry: dict, seeds: set) -> dict:
     out = dict(entry)
     for k in _POINT_METRICS:
         v = np.array([r.get(k, np.nan) for r in runs], dtype=float)
-        out[k] = {"mean": float(np.mean(v)) if len(v) else float("nan"),
-                  "std": float(np.std(v)) if len(v) else float("nan"),
+        ok = v[np.isfinite(v)]  # as the row's own summary: a run without the metric is left out
+        out[k] = {"mean": float(np.mean(ok)) if len(ok) else float("nan"),
+                  "std": float(np.std(ok)) if len(ok) else float("nan"),
                   "values": v.tolist()}
     return out
 
@@ -1117,8 +1119,11 @@ def format_tables(record: dict) -> str:
              f"weights {t.get('weighting', 'log')}), model selection on the validation split "
              f"({t['select']}). {_instances_line(record)}Paper: DeepLabV3+ on the real "
              "dataset.", "",
-             f"Made by `{_command(s)}`" + (f" at commit {record['code']}."
-                                             if record.get("code") else "."), ""]
+             f"Made by `{_command(s)}`" + (f" at commit {record['code']}"
+                                             if record.get("code") else "")
+             + ("" if t.get("threads") is not None else
+                " (its torch thread count was not recorded: torch's default on the machine "
+                "that made it)") + ".", ""]
     point = _at_point(record)
     if point:
         lines += [_point_intro(record), ""]
@@ -1133,8 +1138,11 @@ def format_tables(record: dict) -> str:
                 # A mean over five seeds beside one seed's value would compare seeds, not
                 # rows: every row is read on the seeds all of them trained.
                 shared = set.intersection(*({r.get("seed") for r in res[c]["runs"]}
-                                            for _, c in rows))
+                                            for _, c in rows)) or None
             lines += [f"## {title}", ""] + _point_rows(res, rows, shared) + [""]
+            if shared is None and len(counts) > 1:
+                lines += ["Rows here trained no seed in common: each is its own mean, and "
+                          "they are not compared row by row.", ""]
             if shared is not None:
                 more = [(lab, c) for lab, c in rows if len(res[c]["runs"]) > len(shared)]
                 names = ", ".join(sorted(str(x) for x in shared))

@@ -317,15 +317,19 @@ def test_paired_differences_take_the_seeds_both_rows_trained():
 
 def test_the_record_command_always_names_its_thread_count():
     """The default count is the machine's, so a record's command must say the count it
-    was made with: 2 for the committed record, 1 for one made before the field existed."""
+    was made with: 2 for the committed record. One made before the field existed trained
+    on torch's default count of a machine it does not name: its command names no count
+    (none would reproduce it for sure) and its tables say so."""
     from smallobs_lite.ablation import _command
 
     rec = json.loads((Path(__file__).resolve().parents[1] / "results" / "ablation.json")
                      .read_text())
     assert "--threads 2" in _command(rec["settings"])
-    legacy = {k: v for k, v in rec["settings"].items()}
-    legacy["train"] = {k: v for k, v in rec["settings"]["train"].items() if k != "threads"}
-    assert _command(legacy).endswith("--threads 1") or " --threads 1 " in _command(legacy)
+    assert "thread count was not recorded" not in format_tables(rec)
+    legacy = json.loads(json.dumps(rec))
+    del legacy["settings"]["train"]["threads"]
+    assert "--threads" not in _command(legacy["settings"])
+    assert "its torch thread count was not recorded" in format_tables(legacy).split("\n\n")[2]
 
 
 def test_a_table_mixing_seed_counts_reads_every_row_on_the_shared_seeds():
