@@ -196,3 +196,57 @@ def test_an_obstacle_of_a_few_pixels_is_ringed_and_the_legend_says_so():
     assert len(plotting.outline_legend_handles(ax2)) == 1
     plt.close(fig)
     plt.close(fig2)
+
+
+def test_froc_curve_draws_a_point_with_no_false_component_and_ticks_any_range():
+    """On the log axis 0 false components has no place: such a point (common at high
+    thresholds, and the operating point itself can be one) sits at FALSE_FLOOR (below
+    every positive value drawn) and the axis says so; positive values stay where they
+    are; ranges outside the fixed tick list still get ticks."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from smallobs_lite.course import plotting
+
+    curve = [{"threshold": 0.9, "idr": 0.1, "false_per_frame": 0.0},
+             {"threshold": 0.5, "idr": 0.3, "false_per_frame": 0.4}]
+    ax = plotting.froc_curve(curve, {"false_per_frame": 0.0, "idr": 0.1})
+    star = ax.lines[1].get_xydata()
+    assert np.allclose(star, [[plotting.FALSE_FLOOR, 0.1]])
+    assert f"none drawn at {plotting.FALSE_FLOOR:.2g}" in ax.get_xlabel()
+    plt.close(ax.figure)
+    for lo, hi in ((60.0, 300.0), (0.005, 0.03), (0.2, 3.0)):
+        curve = [{"threshold": 0.5, "idr": 0.2, "false_per_frame": lo},
+                 {"threshold": 0.3, "idr": 0.4, "false_per_frame": hi}]
+        ax = plotting.froc_curve(curve, {"false_per_frame": hi, "idr": 0.4})
+        assert np.allclose(ax.lines[0].get_xdata(), [lo, hi])
+        ax.figure.canvas.draw()
+        x0, x1 = ax.get_xlim()
+        shown = [t for t in ax.get_xticks() if x0 <= t <= x1]
+        assert len(shown) >= 1, (lo, hi)
+        assert "none drawn" not in ax.get_xlabel()
+        plt.close(ax.figure)
+
+
+def test_plotting_helpers_name_the_argument_they_refuse():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pytest
+
+    from smallobs_lite.course import plotting
+
+    seq = sample_sequence("test", 0)
+    fr = seq.read_frame(seq.indices[0])
+    with pytest.raises(ValueError, match="extrinsics: expected a dict of at least one"):
+        plotting.projection_before_after(fr.image, fr.label, fr.points, seq.calibration, {})
+    with pytest.raises(ValueError, match=r"extrinsics\['bad'\]"):
+        plotting.projection_before_after(fr.image, fr.label, fr.points, seq.calibration,
+                                         {"bad": np.eye(3)})
+    fig, ax = plt.subplots()
+    with pytest.raises(ValueError, match="ring_below"):
+        plotting.outline_obstacles(ax, fr.label, ring_below=-1.0)
+    plt.close("all")

@@ -125,9 +125,16 @@ def projection_before_after(image: np.ndarray, label: np.ndarray, points: np.nda
     from ..maps.confidence import confidence_map
 
     plt = _plt()
+    if not isinstance(extrinsics, dict) or not extrinsics:
+        raise ValueError("extrinsics: expected a dict of at least one name -> 4x4 "
+                         f"T_cam_lidar, got {extrinsics!r:.80}")
     n = len(extrinsics)
-    maps = {name: confidence_map(points, calib, params, T_cam_lidar=T)
-            for name, T in extrinsics.items()}
+    maps = {}
+    for name, T in extrinsics.items():
+        try:
+            maps[name] = confidence_map(points, calib, params, T_cam_lidar=T)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"extrinsics[{name!r}]: {exc}") from exc
     box = zoom_box(np.max(list(maps.values()), axis=0), label, aspect=16 / 9)
     fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 4), squeeze=False, layout="constrained")
     for j, (ax, (name, cm)) in enumerate(zip(axes[0], maps.items(), strict=True)):
@@ -315,7 +322,7 @@ def show_network_input(x: np.ndarray, y: np.ndarray | None = None, figsize=(15, 
         i += 1
     if y is not None:
         axes[i].imshow(CLASS_COLOURS[np.asarray(y)])
-        axes[i].set_title("target: off-road / road / small obstacle")
+        axes[i].set_title("target: off-road (grey), road (purple), small obstacle (yellow)")
     for ax in axes:
         ax.axis("off")
     fig.tight_layout()
@@ -526,13 +533,17 @@ def froc_curves(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), ax=None, figs
     if ax is None:
         _, ax = plt.subplots(figsize=figsize)
     rows = [r for r in rows if r in record["results"]]
+    every = [p["false_per_frame"] for row in rows for run in record["results"][row]["runs"]
+             for p in [*run["curve"], run]]
+    floor = _false_floor(every)
     for j, row in enumerate(rows):
         colour = f"C{j}"
         for run in record["results"][row]["runs"]:
             c = sorted(run["curve"], key=lambda p: p["false_per_frame"])
-            ax.plot([p["false_per_frame"] for p in c], [p["idr"] for p in c], color=colour,
-                    lw=0.7, alpha=0.45)
-            ax.plot(run["false_per_frame"], run["idr"], "o", color=colour, ms=4, alpha=0.8)
+            ax.plot(_false_x([p["false_per_frame"] for p in c], floor),
+                    [p["idr"] for p in c], color=colour, lw=0.7, alpha=0.45)
+            ax.plot(_false_x(run["false_per_frame"], floor), run["idr"], "o", color=colour,
+                    ms=4, alpha=0.8)
         pts = []
         for v in CURVE_LEVELS:
             th = curve_thresholds(record, row, v)
@@ -542,7 +553,7 @@ def froc_curves(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), ax=None, figs
             x, est, lo, hi = (np.array(t) for t in zip(*pts, strict=True))
             ax.errorbar(x, est, yerr=[est - lo, hi - est], color=colour, lw=2, capsize=4,
                         marker="s", ms=5, label=f"{row} (IDR within a budget, 95 %)")
-    _false_axis(ax)
+    _false_axis(ax, floor if every and min(every) <= 0 else None)
     ax.set_ylabel("IDR, obstacles within the LiDAR's reach")
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
@@ -551,20 +562,46 @@ def froc_curves(record: dict, rows=("rgb", "rgb+cm", "rgb+cm+tp"), ax=None, figs
     return ax
 
 
-def _false_axis(ax) -> None:
+#: Where a curve point with no false component is drawn on the log axis [per frame] (0
+#: has no place on it; the axis label says so when a point sits there), or half the
+#: smallest positive value drawn, if that is lower.
+FALSE_FLOOR = 0.01
+
+
+def _false_floor(values) -> float:
+    v = np.asarray(values, dtype=np.float64)
+    pos = v[v > 0]
+    return min(FALSE_FLOOR, 0.5 * float(pos.min())) if len(pos) else FALSE_FLOOR
+
+
+def _false_x(values, floor: float) -> np.ndarray:
+    v = np.asarray(values, dtype=np.float64)
+    return np.where(v > 0, v, floor)
+
+
+def _false_axis(ax, floor: float | None = None) -> None:
     """A log x axis of false components per frame, labelled with plain numbers (the
-    default 3x10^-1 minor labels run into each other)."""
-    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator, StrMethodFormatter
+    default 3x10^-1 minor labels run into each other); ``floor``: where the points with
+    none were drawn (None: there were none)."""
+    from matplotlib.ticker import (
+        FixedLocator,
+        LogLocator,
+        NullFormatter,
+        NullLocator,
+        StrMethodFormatter,
+    )
 
     ax.set_xscale("log")
     lo, hi = ax.get_xlim()
-    ticks = [t for t in (0.05, 0.1, 0.2, 0.3, 0.5, 1, 1.5, 2, 3, 5, 10, 20, 50)
-             if lo <= t <= hi]
-    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ticks = [t for t in (0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 1, 1.5, 2, 3, 5, 10, 20, 50,
+                         100, 200, 500) if lo <= t <= hi]
+    # Outside that list's range (or only one of its ticks inside) matplotlib's own decades.
+    ax.xaxis.set_major_locator(FixedLocator(ticks) if len(ticks) >= 2 else LogLocator())
     ax.xaxis.set_major_formatter(StrMethodFormatter("{x:g}"))
     ax.xaxis.set_minor_locator(NullLocator())
     ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("false obstacle components per frame (test, log scale)")
+    ax.set_xlabel("false obstacle components per frame (test, log scale"
+                  + (")" if floor is None else f"; none drawn at {floor:.2g})"))
 
 
 def froc_curve(curve: list[dict], at: dict, ax=None):
@@ -577,10 +614,11 @@ def froc_curve(curve: list[dict], at: dict, ax=None):
     if ax is None:
         _, ax = _plt().subplots(figsize=(6, 3.6))
     c = sorted(curve, key=lambda p: p["false_per_frame"])
-    ax.plot([p["false_per_frame"] for p in c], [p["idr"] for p in c], "o-",
-            label="threshold swept")
-    ax.plot(at["false_per_frame"], at["idr"], "r*", ms=14, label="operating point")
-    _false_axis(ax)
+    xs = [p["false_per_frame"] for p in c] + [at["false_per_frame"]]
+    floor = _false_floor(xs)
+    ax.plot(_false_x(xs[:-1], floor), [p["idr"] for p in c], "o-", label="threshold swept")
+    ax.plot(_false_x(xs[-1], floor), at["idr"], "r*", ms=14, label="operating point")
+    _false_axis(ax, floor if min(xs) <= 0 else None)
     ax.set_ylabel("IDR")
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
@@ -720,6 +758,9 @@ def outline_obstacles(ax, label: np.ndarray, zoom=None, colour: str = OUTLINE_CO
     """
     import cv2
 
+    if ring_below is not None and not (np.isfinite(ring_below) and 0 < ring_below <= 1):
+        raise ValueError(f"ring_below: expected a share of the box in (0, 1] or None, got "
+                         f"{ring_below!r}")
     lab = np.asarray(label)
     rs, cs, _ = _crop(zoom, lab.shape)
     mask = (lab[rs, cs] >= 2) if lab.dtype != bool else lab[rs, cs]
