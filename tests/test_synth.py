@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 
 import numpy as np
 import pytest
@@ -338,3 +339,23 @@ def test_camouflaged_obstacles_are_hard_to_see():
     assert 0.15 < np.mean(kinds) < 0.6
     assert len(cam) >= 10 and len(other) >= 10
     assert np.median(cam) < 1.0 < np.median(other)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="a process's existence is asked by signal 0")
+def test_a_killed_runs_temporary_folder_is_removed_and_a_live_ones_is_kept(tmp_path):
+    """A run killed outright (SIGKILL: no except clause runs) leaves .tmp-<name>-<pid>;
+    the next run removes it when that process is gone, and leaves a running one's."""
+    import subprocess
+    import sys
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    seq_dir = tmp_path / "out" / "test"
+    dead = seq_dir / f".tmp-syn_tiny-{gone}"
+    live = seq_dir / f".tmp-syn_tiny-{os.getppid()}"
+    for d in (dead, live):
+        (d / "image").mkdir(parents=True)
+        (d / "image" / "0000000000.png").write_bytes(b"half")
+    generate(tmp_path / "out", preset="tiny", frames=1, progress=False, overwrite=True)
+    assert not dead.exists()
+    assert live.exists()

@@ -124,6 +124,24 @@ class _Timing:
     total: list[float] = field(default_factory=list)
 
 
+def _remove_stale(dest: Path) -> None:
+    """Remove what an earlier run killed outright (no except clause ran: SIGKILL, power)
+    left beside ``dest``: ``.tmp-<name>-<pid>`` folders whose process no longer runs.
+    POSIX only (signal 0 asks whether a process exists; on Windows os.kill terminates)."""
+    if os.name != "posix":
+        return
+    for p in dest.parent.glob(f".tmp-{dest.name}-*"):
+        pid = p.name.rsplit("-", 1)[-1]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)  # still running (another generator): leave it
+        except ProcessLookupError:
+            shutil.rmtree(p, ignore_errors=True)
+        except (PermissionError, OSError):
+            pass
+
+
 def _odometry_vector(T: np.ndarray) -> np.ndarray:
     return np.concatenate([T[:3, 3], matrix_to_quat(T[:3, :3])])
 
@@ -193,6 +211,7 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
     frame_rng = np.random.default_rng([seed, key, 1])
 
     tmp = dest.parent / f".tmp-{dest.name}-{os.getpid()}"
+    _remove_stale(dest)
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
@@ -266,8 +285,10 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
         if old is not None:
             shutil.rmtree(old)
     except BaseException:
-        writer.shutdown(wait=True, cancel_futures=True)  # nothing writes into tmp any more
-        shutil.rmtree(tmp, ignore_errors=True)
+        try:
+            writer.shutdown(wait=True, cancel_futures=True)  # nothing writes into tmp now
+        finally:  # even if a second Ctrl-C lands while the last write finishes
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
         writer.shutdown(wait=True)
