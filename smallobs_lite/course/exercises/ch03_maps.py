@@ -97,6 +97,14 @@ def _summed_splat(u, v, width, height, sigma=5.0):
     return out
 
 
+def _summed_clipped_splat(u, v, width, height, sigma=5.0):
+    return np.minimum(_summed_splat(u, v, width, height, sigma), 1.0)
+
+
+def _sigma_as_variance(u, v, width, height, sigma=5.0):
+    return gaussian_splat(u, v, width, height, np.sqrt(sigma))  # exp(-r^2 / (2 sigma))
+
+
 def _transposed_splat(u, v, width, height, sigma=5.0):
     big = gaussian_splat(v, u, max(width, height), max(width, height), sigma)
     return big[:height, :width]
@@ -161,6 +169,12 @@ register(Exercise(
      ("no anchor", (np.zeros(0, int), np.zeros(0, int), 40, 30, 5.0))],
     [(_summed_splat, "overlapping Gaussians are added: the map exceeds 1 (take the "
                      "maximum)"),
+     (_summed_clipped_splat, "overlapping Gaussians are added and clipped to 1 (the "
+                             "authors' combine=\"sum\"): between two anchors the map is "
+                             "higher than either Gaussian; the chapter's map takes their "
+                             "maximum"),
+     (_sigma_as_variance, "sigma is used as the variance, exp(-r^2 / (2 sigma)): sigma is "
+                          "the standard deviation in pixels, exp(-r^2 / (2 sigma^2))"),
      (_transposed_splat, "rows and columns are swapped: u is the column, v the row"),
      (_sigma_squared_missing_half, "the falloff is exp(-r^2 / (2 sigma^2)): the factor 2 is "
                                    "missing")],
