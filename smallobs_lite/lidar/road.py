@@ -226,10 +226,11 @@ def _ground_mask(intensity: np.ndarray, rs: RingScan, max_span: float, max_azimu
     loses the road where a ring meets it off the forward axis (a bend 30 m ahead); with
     ``start="widest"`` (default) the widest such run within ``max_azimuth``. The paper
     does not say how it isolates the road. On the course's training split (400 frames,
-    ``python tests/bench/detector_recall.py``) "widest" flags 0.56 / 0.71 / 0.47 / 0.64 /
-    0.45 of the hittable obstacles at 10-20 / 20-30 / 30-40 / 40-50 / 50-60 m against
-    0.52 / 0.52 / 0.33 / 0.34 / 0.25 for "ahead" (the labels as road: 0.59 / 0.73 / 0.47 /
-    0.76 / 0.59), at the same point precision 0.85. ``intensity``, ``height``: (n,) per
+    ``python tests/bench/detector_recall.py``, recorded in ``results/detector_recall.md``)
+    "widest" flags 0.54 / 0.74 / 0.54 / 0.66 / 0.44 of the hittable obstacles at 10-20 /
+    20-30 / 30-40 / 40-50 / 50-60 m against 0.51 / 0.58 / 0.46 / 0.39 / 0.20 for "ahead"
+    (the labels as road: 0.59 / 0.80 / 0.46 / 0.77 / 0.58), at the same point precision
+    0.86. ``intensity``, ``height``: (n,) per
     scan position (``height`` above the plane [m], None without a plane). Returns
     per-position road flags.
     """
