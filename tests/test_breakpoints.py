@@ -355,7 +355,7 @@ def _curb_bounds_loop(rs, height, max_span, max_azimuth, curb_height):
 @pytest.mark.parametrize("seed", range(6))
 def test_vectorised_road_estimates_equal_their_per_ring_loops(seed):
     """The all-rings-at-once curb bounds and widest asphalt runs give exactly what the
-    per-ring loops gave (ties, empty rings and wrap-around included)."""
+    per-ring loops gave (ties, a ring missing from the scan and wrap-around included)."""
     from smallobs_lite.lidar.road import _curb_bounds, _widest_runs
     from smallobs_lite.synth.sensors import full_sweep
 

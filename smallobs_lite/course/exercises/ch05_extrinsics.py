@@ -56,6 +56,18 @@ def check_directed_hausdorff_px(fn) -> CheckResult:
 # ----------------------------------------------------------------- typical mistakes
 
 
+def _interpolated_dt(points_uv, mask):
+    from scipy.ndimage import distance_transform_edt, map_coordinates
+
+    dt = distance_transform_edt(~np.asarray(mask, dtype=bool))
+    P = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
+    return float(map_coordinates(dt, [P[:, 1], P[:, 0]], order=1, mode="nearest").max())
+
+
+def _rounded_points(points_uv, mask):
+    return directed_hausdorff_px(np.rint(np.asarray(points_uv, dtype=np.float64)), mask)
+
+
 def _paper_typo(omega):
     # What the paper prints (SS IV-C): the coefficient of W^2 as (1 - cos |w|^2)/|w|^2,
     # the cosine of the squared angle instead of (1 - cos theta)/theta^2; the limit at 0.
@@ -175,7 +187,14 @@ register(Exercise(
     [("points inside the mask", (np.array([[22.0, 12.0], [46.0, 31.0]]), _MASK)),
      ("points off to the side", (np.array([[5.0, 2.0], [58.0, 20.0], [25.0, 14.0]]), _MASK)),
      ("one far point", (np.array([[0.0, 39.0]]), _MASK)),
-     ("a single point near one blob", (np.array([[31.0, 11.0]]), _MASK))],
+     ("a single point near one blob", (np.array([[31.0, 11.0]]), _MASK)),
+     # Projected points land between pixel centres: rounding them first is a mistake.
+     ("points between pixel centres", (np.array([[5.4, 2.6], [58.3, 20.7]]), _MASK))],
     [(_mean_distance, "the Hausdorff distance is the maximum over the points, not the mean"),
+     (_interpolated_dt, "a distance transform read bilinearly at the points is the "
+                        "loss's approximation (exact only at pixel centres): here the "
+                        "exact distance to the nearest True pixel is asked"),
+     (_rounded_points, "the points are rounded to whole pixels first: projected points lie "
+                       "between pixel centres, measure from where they are"),
      (_uv_swapped, "u is the column and v the row of the mask"),
      (_symmetric, "directed: measure from the points to the mask only, not back")]))
