@@ -1065,8 +1065,9 @@ def observability_bars(analyses: dict, min_shift_px: float, figsize=(12, 3.4)):
     short = [n.split(" (")[0].replace("translation ", "t") for n in XI_NAMES]
     a2.set_xticklabels([f"{s}\n[{'cm' if i < 3 else 'deg'}]" for i, s in enumerate(short)],
                        fontsize=8)
-    # The targets, each over its own axes: 2 cm for translations (first three), 0.1 deg.
-    a2.hlines(2.0, -0.5, 2.5, color="tab:gray", lw=1.0, ls=":", label="target: 2 cm")
+    # The package's targets, each over its own axes: 2 cm for t_x and t_y (t_z has none:
+    # it is bounded instead, tz_sigmas), 0.1 deg for each rotation.
+    a2.hlines(2.0, -0.5, 1.5, color="tab:gray", lw=1.0, ls=":", label="target: 2 cm (tx, ty)")
     a2.hlines(0.1, 2.5, 5.5, color="k", lw=1.0, ls="--", label="target: 0.1°")
     a2.set_ylabel("1σ per px of noise")
     a2.legend(fontsize=8)
