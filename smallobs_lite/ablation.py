@@ -109,8 +109,9 @@ class AblationSettings:
 
     ``train``, ``method`` and ``refine`` are the parameter objects of the training, of the
     map-building stages (each configuration changes only what its row names, e.g. σ) and
-    of the per-sequence extrinsics refinement; ``conv1d_epochs`` / ``conv1d_sequences``
-    size the Conv-1D baseline's training. The reduced CI run shortens every stage.
+    of the extrinsics refinement (pooled by default, ``calibration``); ``conv1d_epochs`` /
+    ``conv1d_sequences`` size the Conv-1D baseline's training. The reduced CI run shortens
+    every stage.
     """
 
     seeds: int = 3

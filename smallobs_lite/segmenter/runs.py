@@ -21,8 +21,9 @@ __all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs", "reference
            "calibration_frames", "checkpoint_threads", "operating_point"]
 
 #: Extrinsics choices of a run: each sequence's calib.json ``T_cam_lidar``, its
-#: ``T_cam_lidar_coarse``, or "refined": one ``T_cam_lidar`` per sequence stored in the
-#: configuration itself (the ablation's per-sequence Hausdorff refinement).
+#: ``T_cam_lidar_coarse``, or "refined": a ``T_cam_lidar`` per sequence name stored in the
+#: configuration itself (the ablation's Hausdorff refinement: pooled by default, the same
+#: T for every sequence of the rig; one per sequence with ``calibration="per-sequence"``).
 EXTRINSICS = {"calib": None, "coarse": "coarse", "refined": "refined"}
 
 

@@ -57,16 +57,19 @@ def selection_score(metrics: dict, criterion: str = TrainParams.select) -> float
 
 
 class CropSampler:
-    """Random training crops, half of them centred on an obstacle pixel.
+    """Random training crops, uniform by default; a share of them (``obstacle_share``)
+    may instead be centred on an obstacle pixel.
 
-    Small obstacles cover about 0.1 % of the pixels: uniform crops rarely contain one, so
-    every other crop is centred on a random obstacle pixel of its image (when it has any)
-    — the usual class-balanced sampling. Crops are 3-4x cheaper than whole frames, and
-    the fully convolutional network runs on whole frames afterwards.
+    Small obstacles cover about 0.1 % of the pixels, so uniform crops rarely contain one;
+    ``obstacle_share`` > 0 centres that share of the crops on a random obstacle pixel of
+    its image (when it has any), the usual class-balanced sampling. The recipe's default
+    is 0 (``TrainParams.obstacle_share``: uniform crops). Crops are 3-4x cheaper than
+    whole frames, and the fully convolutional network runs on whole frames afterwards.
 
     Parameters
     ----------
     y : (N, h, w) labels; size : (crop_h, crop_w) or None for whole frames.
+    seed : seed of the crops' draw; obstacle_share : in [0, 1].
     """
 
     def __init__(self, y: np.ndarray, size, seed: int = 0,
