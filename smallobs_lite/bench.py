@@ -59,8 +59,9 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
             out[f"{name}_breakpoints{sfx}"] = median_time(
                 lambda p=pts, e=eng: detect_breakpoints(p, engine=e), repeats)
             out[f"{name}_bp_segments{sfx}"] = median_time(
-                lambda p=pts, e=eng: obstacle_segments(p, road="none", max_height=None,
-                                                       engine=e), repeats)
+                lambda p=pts, e=eng: obstacle_segments(
+                    p, road=np.ones(len(p), bool), plane=None, max_height=None, engine=e),
+                repeats)
         # The path users run by default: ground plane, road estimate and all (the full
         # sweep's room has no asphalt, and run_frame says so: not what is timed here).
         with warnings.catch_warnings():

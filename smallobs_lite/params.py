@@ -47,8 +47,12 @@ __all__ = [
     "describe",
 ]
 
-#: Road estimates of :func:`smallobs_lite.lidar.road.road_mask`.
-ROAD_METHODS = ("auto", "curbs", "ground", "labels", "none")
+#: The road estimates, name -> :class:`smallobs_lite.lidar.road.RoadMethod`: the table
+#: ``LidarParams.road`` takes its choices from. Filled where the methods are written
+#: (:mod:`smallobs_lite.lidar.road`, imported with the package); a new method is one
+#: function and one :func:`~smallobs_lite.lidar.road.register_road_method` call. It lives
+#: here because the stages import this module, not the other way round.
+ROAD_METHODS: dict = {}
 #: Engines of :func:`smallobs_lite.lidar.breakpoints.ring_scan`.
 ENGINES = ("auto", "numpy", "numba")
 #: Per-sample reductions of the Hausdorff loss.
@@ -62,8 +66,8 @@ def _f(default, unit: str = "", doc: str = "", paper: str = "", slider=None, cho
     md = {"unit": unit, "doc": doc, "paper": paper}
     if slider is not None:
         md["slider"] = slider
-    if choices is not None:
-        md["choices"] = tuple(choices)
+    if choices is not None:  # a dict stays live: a table filled after this module loads
+        md["choices"] = choices if isinstance(choices, dict) else tuple(choices)
     if isinstance(default, (list, dict)):
         raise TypeError("mutable default")
     return field(default=default, metadata=md)
@@ -110,7 +114,8 @@ class Params:
             _check_type(self.stage, f, v)
             choices = f.metadata.get("choices")
             if choices is not None and v not in choices:
-                raise ValueError(f"{self.stage}.{f.name}: expected one of {choices}, got {v!r}")
+                raise ValueError(f"{self.stage}.{f.name}: expected one of {tuple(choices)}, "
+                                 f"got {v!r}")
             if isinstance(v, list):  # from JSON: tuples come back as lists
                 object.__setattr__(self, f.name, tuple(v))
         self.validate()

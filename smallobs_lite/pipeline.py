@@ -23,7 +23,7 @@ import numpy as np
 from .data.camera import Calibration
 from .data.truth import true_pose
 from .lidar.breakpoints import RingScan, ring_scan
-from .lidar.road import NO_PLANE, ground_plane, road_mask
+from .lidar.road import ROAD_METHODS, ground_plane, plane_needed, road_mask
 from .lidar.segments import Segments, obstacle_segments
 from .maps.confidence import confidence_map
 from .maps.temporal import ForwardProjector, TemporalAggregator, lidar_rois
@@ -144,7 +144,7 @@ def diagnose(points, params: MethodParams, plane, road, calib=None, T_cam_lidar=
                 warn.append(f"the road estimate ({lp.road}) covers {share:.0%} of the ground "
                             "points: with so little road, few obstacles can be found (try "
                             "another LidarParams.road)")
-    elif fitted and (lp.max_height is not None or lp.road in ("auto", "ground", "curbs")):
+    elif fitted and plane_needed(lp):
         few = plane_candidates(P, lp)[1].sum() < MIN_PLANE_POINTS
         warn += check_ground_plane(None, lp) if few else [
             _PLANE_REFUSED + " (see the ground_plane warning): no height gate, and the "
@@ -191,8 +191,9 @@ def run_frame(frame, calib: Calibration | None = None, params: MethodParams | No
     detector : None (the geometric detector of the paper) or a callable
         ``points -> (N,) bool`` obstacle mask (e.g. the RANSAC or Conv-1D baselines of
         :mod:`smallobs_lite.lidar.baselines`).
-    label : the ground-truth label image, only for ``params.lidar.road == "labels"`` (an
-        oracle for teaching; never for reported figures).
+    label : the ground-truth label image, only for a road method that needs it
+        (``params.lidar.road == "labels"``: an oracle for teaching; never for reported
+        figures).
 
     Returns
     -------
@@ -210,15 +211,13 @@ def run_frame(frame, calib: Calibration | None = None, params: MethodParams | No
     if detector is None:
         rs = ring_scan(P, lp)
         t1 = time.perf_counter()
-        plane = ground_plane(P, lp) if (lp.max_height is not None or lp.road in (
-            "auto", "ground", "curbs")) else None
+        plane = ground_plane(P, lp) if plane_needed(lp) else None  # None: refused/unused
         t2 = time.perf_counter()
-        known = NO_PLANE if plane is None else plane  # refused or absent: not fitted again
         cam = calib if calib is None or T_cam_lidar is None else \
             calib.with_extrinsics(T_cam_lidar)
-        road = road_mask(P, lp, rs=rs, plane=known, label=label, calib=cam)
+        road = road_mask(P, lp, rs=rs, plane=plane, label=label, calib=cam)
         t3 = time.perf_counter()
-        seg = obstacle_segments(P, lp, rs=rs, road_flags=road, plane=known)
+        seg = obstacle_segments(P, lp, rs=rs, road=road, plane=plane)
         t4 = time.perf_counter()
         mask = seg.mask
         t.update(breakpoints=(t1 - t0) * 1e3, plane=(t2 - t1) * 1e3, road=(t3 - t2) * 1e3,
@@ -345,8 +344,8 @@ class Pipeline:
             raise ValueError("Pipeline: no calibration: pass calib= or the frame's sequence")
         if lidar is None:
             # The oracle road reads the frame's ground-truth label (teaching only).
-            label = getattr(frame, "label", None) if self.params.lidar.road == "labels" \
-                else None
+            label = getattr(frame, "label", None) if \
+                ROAD_METHODS[self.params.lidar.road].needs_label else None
             lidar = run_frame(frame, self.calib, self.params, detector=self.detector,
                               label=label)
         elif lidar.params != self.params:

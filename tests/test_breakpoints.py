@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import smallobs_lite as sol
 from smallobs_lite.data import VLP16_ELEVATIONS_DEG
 from smallobs_lite.lidar.breakpoints import (
     breakpoints_loop,
@@ -16,6 +17,12 @@ from smallobs_lite.lidar.road import road_mask
 from smallobs_lite.lidar.segments import obstacle_segments
 
 STEP = np.radians(0.2)
+ORACLE = sol.MethodParams(lidar=sol.LidarParams(road="labels"))
+
+
+def _segments(points, **overrides):
+    """The segment rule alone: every point on the road, no ground plane."""
+    return obstacle_segments(points, road=np.ones(len(points), bool), plane=None, **overrides)
 
 
 def ring_on_wall(alpha_deg, dist=10.0, n=600, ring=3, az0=-60.0, noise=0.0, seed=0):
@@ -114,7 +121,7 @@ def test_box_on_a_plane_has_the_right_signs():
     first_box = np.nonzero(on_box)[0][0]
     last_box = np.nonzero(on_box)[0][-1]
     assert nz[0] == first_box and nz[1] == last_box + 1
-    seg = obstacle_segments(pts, road="none", max_height=None)
+    seg = _segments(pts, max_height=None)
     assert len(seg) == 1 and seg.mask.sum() == on_box.sum()
     assert seg.span_deg[0] == pytest.approx(np.degrees(2 * 0.15 / 10.0), abs=0.3)
     assert seg.mean_range[0] == pytest.approx(np.linalg.norm(srt[on_box, :3], axis=1).mean())
@@ -123,14 +130,14 @@ def test_box_on_a_plane_has_the_right_signs():
     assert np.count_nonzero(raw) == 4
     # The 2-degree rule: a wide box (a car) is not a small obstacle.
     wide = ground_ring(ring=ring, box=(10.0, 1.0, 0.25), noise=0.005)
-    assert len(obstacle_segments(wide, road="none", max_height=None)) == 0
-    assert len(obstacle_segments(wide, road="none", max_height=None, max_span_deg=20)) == 1
+    assert len(_segments(wide, max_height=None)) == 0
+    assert len(_segments(wide, max_height=None, max_span_deg=20)) == 1
     # The width rule in metres: 2 m wide (11 deg at 10 m) is no small obstacle under 0.6 m,
     # a 30 cm box spanning 3.4 deg at 5 m (ring 0) is one under it, not under the 2 deg rule.
-    assert len(obstacle_segments(wide, road="none", max_height=None, max_width_m=0.6)) == 0
+    assert len(_segments(wide, max_height=None, max_width_m=0.6)) == 0
     near = ground_ring(ring=0, box=(5.0, 0.15, 0.5), noise=0.005)
-    assert len(obstacle_segments(near, road="none", max_height=None)) == 0
-    assert len(obstacle_segments(near, road="none", max_height=None, max_width_m=0.6)) == 1
+    assert len(_segments(near, max_height=None)) == 0
+    assert len(_segments(near, max_height=None, max_width_m=0.6)) == 1
 
 
 def test_dropped_return_gap_is_not_a_step():
@@ -181,7 +188,7 @@ def test_wrap_duplicates_small_rings_and_order():
 def test_bad_and_empty_inputs():
     empty = np.zeros((0, 5), np.float32)
     assert detect_breakpoints(empty).shape == (0,)
-    seg = obstacle_segments(empty, road="none")
+    seg = _segments(empty)
     assert len(seg) == 0 and seg.mask.shape == (0,)
     pts = ground_ring(ring=3, box=(10.0, 0.15, 0.25))
     pts[5, 0] = np.nan
@@ -189,17 +196,19 @@ def test_bad_and_empty_inputs():
     G = detect_breakpoints(pts)
     assert G[5] == 0 and G[7] == 0 and np.count_nonzero(G) == 2
     one_ring = ground_ring(ring=0)
-    assert len(obstacle_segments(one_ring, road="none")) == 0
+    assert len(_segments(one_ring)) == 0
     with pytest.raises(ValueError, match="shape"):
         detect_breakpoints(np.zeros((4, 3)))
     with pytest.raises(ValueError, match="d_th"):
         detect_breakpoints(pts, d_th=0)
-    with pytest.raises(ValueError, match="road"):
-        obstacle_segments(pts, road="sidewalk")
+    with pytest.raises(ValueError, match=r"lidar.road: expected one of \('auto', 'curbs'"):
+        sol.LidarParams(road="sidewalk")
     with pytest.raises(ValueError, match="oracle"):
-        road_mask(pts, road="labels")
-    with pytest.raises(ValueError, match="bool array"):
-        road_mask(pts, road=np.ones(3, bool))
+        road_mask(pts, road="labels", plane=None)
+    with pytest.raises(ValueError, match=r"road: expected a bool mask of shape \(\d+,\)"):
+        obstacle_segments(pts, road=np.ones(3, bool), plane=None)
+    with pytest.raises(ValueError, match="plane: expected"):
+        obstacle_segments(pts, road=np.ones(len(pts), bool), plane=np.zeros(3))
 
 
 def test_loop_reference_agrees_on_synthetic_scans():
@@ -220,9 +229,9 @@ def test_geometric_detector_on_sample_test_split():
     from smallobs_lite.evaluation.lidar import evaluate_lidar
 
     res = evaluate_lidar(load_split(samples_root(), "test")[:1], {
-        "geometric": lambda p, f, s: obstacle_segments(p).mask,
-        "oracle": lambda p, f, s: obstacle_segments(p, road="labels", label=f.label,
-                                                    calib=s.calibration).mask,
+        "geometric": lambda p, f, s: sol.run_frame(p).obstacle_mask,
+        "oracle": lambda p, f, s: sol.run_frame(p, s.calibration, ORACLE,
+                                                label=f.label).obstacle_mask,
     })
     assert res["geometric"]["precision"] > 0.5 and res["geometric"]["tp"] > 10
     assert res["oracle"]["precision"] >= res["geometric"]["precision"] - 1e-9
@@ -302,13 +311,14 @@ def test_engine_argument_and_fallbacks(monkeypatch):
 def test_widest_road_run_finds_the_road_off_the_forward_axis():
     """A ring meeting the road only left of straight ahead (a bend): walking from azimuth
     0 stops in the soil; the widest asphalt run finds the road."""
-    from smallobs_lite.lidar.road import road_mask
+    from smallobs_lite.lidar.road import ground_plane, road_mask
 
     pts = ground_ring(ring=3)
     az = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
     pts[:, 3] = np.where((az > 15) & (az < 40), 5.0, 40.0)  # dark asphalt 15-40 deg left
-    ahead = road_mask(pts, road="ground", road_start="ahead")
-    widest = road_mask(pts, road="ground", road_start="widest")
+    plane = ground_plane(pts)
+    ahead = road_mask(pts, road="ground", road_start="ahead", plane=plane)
+    widest = road_mask(pts, road="ground", road_start="widest", plane=plane)
     on = (az > 16) & (az < 39)
     assert widest[on].all() and not widest[np.abs(az) < 10].any()
     assert not ahead[on].any()

@@ -68,9 +68,10 @@ def test_a_precomputed_ring_scan_made_with_other_parameters_is_refused():
     seq = sample_sequence("test", 0)
     pts = seq.read_points(seq.indices[8])
     rs = ring_scan(pts, d_th=0.4)
-    obstacle_segments(pts, rs=rs)  # same parameters: accepted
+    road = np.ones(len(pts), bool)
+    obstacle_segments(pts, rs=rs, road=road, plane=None)  # same parameters: accepted
     with pytest.raises(ValueError, match="rs: this ring scan was made with d_th=0.4.*d_th=0.2"):
-        obstacle_segments(pts, rs=rs, d_th=0.2)
+        obstacle_segments(pts, rs=rs, road=road, plane=None, d_th=0.2)
 
 
 def test_defaults_are_written_once():

@@ -24,7 +24,7 @@ def _stage_by_stage(points, calib, params: sol.MethodParams):
     rs = ring_scan(points, lp)
     plane = ground_plane(points, lp)
     road = road_mask(points, lp, rs=rs, plane=plane)
-    seg = obstacle_segments(points, lp, rs=rs, road_flags=road, plane=plane)
+    seg = obstacle_segments(points, lp, rs=rs, road=road, plane=plane)
     cmap = confidence_map(points[seg.mask], calib, params.confidence)
     return rs, plane, road, seg, cmap
 
@@ -98,7 +98,7 @@ def test_pipeline_matches_a_hand_wired_aggregator_and_holds_its_state():
     for k in seq.indices[:6]:
         fr = seq.read_frame(k)
         got = pipe(fr, seq)
-        seg = obstacle_segments(fr.points)
+        seg = sol.run_frame(fr.points).segments
         cm = confidence_map(fr.points[seg.mask], seq.calibration)
         want = ta.step(fr.image, cm, lidar_rois(fr.points, seg, seq.calibration), fr.pose,
                        fr.index, fr.points[seg.mask])

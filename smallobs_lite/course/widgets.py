@@ -20,7 +20,6 @@ from ..data.camera import Calibration
 from ..data.sequence import Frame
 from ..geometry import project
 from ..lidar.breakpoints import ring_scan
-from ..lidar.road import NO_PLANE
 from ..lidar.segments import obstacle_segments
 from ..maps.confidence import confidence_map, downscale_max
 from ..params import LidarParams, MethodParams
@@ -184,7 +183,7 @@ class BreakpointExplorer(_FigureWidget):
         self._rng = np.linalg.norm(self.points[:, :3].astype(np.float64), axis=1)
         self.window = azimuth_window_deg
         self.base = params if params is not None else MethodParams()
-        first = run_frame(frame, calib, self.base)
+        first = run_frame(frame, calib, self.base, label=frame.label)  # an oracle road's
         self.plane, self.road = first.plane, first.road
         self.extrinsics = extrinsics or {"true": calib.T_cam_lidar}
         if extrinsics is None and calib.T_cam_lidar_coarse is not None:
@@ -242,8 +241,7 @@ class BreakpointExplorer(_FigureWidget):
     def _segments(self):
         lp = self.lidar_params()
         return obstacle_segments(self.points, lp, rs=ring_scan(self.points, lp),
-                                 road_flags=self.road,
-                                 plane=NO_PLANE if self.plane is None else self.plane)
+                                 road=self.road, plane=self.plane)
 
     def recompute(self, **params):
         """Segments and confidence map for the given parameters (and store them)."""

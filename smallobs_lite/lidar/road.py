@@ -1,7 +1,9 @@
 """Isolating the road ahead from the LiDAR alone: ground plane, curbs, dark asphalt.
 
 The paper keeps only breakpoints on the road (between the curbs, §III-B). Three label-free
-estimates are offered (``LidarParams.road``), plus an oracle for teaching and a user mask.
+estimates are offered (``LidarParams.road``), plus an oracle for teaching and "none"; each
+is one function and one entry of the table :data:`ROAD_METHODS` (name -> function, whether
+it needs the ground plane).
 
 Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
 """
@@ -9,16 +11,17 @@ Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..params import ROAD_METHODS, LidarParams, resolve
 from .breakpoints import RingScan, _small_segment_positions, scan_for
 
-__all__ = ["ROAD_METHODS", "RANSAC_SUBSAMPLE", "fit_plane_ransac", "plane_tilt_deg",
-           "check_ground_plane", "ground_plane", "known_plane", "NO_PLANE",
-           "plane_candidates", "MIN_PLANE_POINTS",
-           "road_mask"]
+__all__ = ["ROAD_METHODS", "RoadMethod", "register_road_method", "plane_needed",
+           "RANSAC_SUBSAMPLE", "fit_plane_ransac", "plane_tilt_deg", "check_ground_plane",
+           "ground_plane", "plane_candidates", "MIN_PLANE_POINTS", "road_mask"]
 
 
 def _curb_bounds(rs: RingScan, height: np.ndarray | None, max_span: float,
@@ -126,17 +129,6 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
     else:
         plane = np.append(n[best], d[best])
     return (-plane if plane[2] < 0 else plane), inl
-
-
-#: Pass as ``plane=`` when the ground plane was refused, so that no stage fits it again.
-NO_PLANE = np.zeros(0)
-
-
-def known_plane(points, params: LidarParams, plane):
-    """``plane`` as given (None for :data:`NO_PLANE`), or fitted when None."""
-    if plane is None:
-        return ground_plane(points, params)
-    return None if plane is NO_PLANE else plane
 
 
 def plane_tilt_deg(plane) -> float:
@@ -309,37 +301,145 @@ def _otsu(values: np.ndarray, bins: int = 64) -> float:
     return float(centres[int(np.argmax(between))])
 
 
-def road_mask(points, params: LidarParams | None = None, *, rs: RingScan | None = None,
-              plane: np.ndarray | None = None, label: np.ndarray | None = None, calib=None,
-              **overrides) -> np.ndarray:
-    """Which points lie on the road ahead, by the method ``params.road``.
+def _heights(P: np.ndarray, rs: RingScan, plane) -> np.ndarray | None:
+    """(n,) height above ``plane`` of each scan position [m]; None without a plane."""
+    return None if plane is None else \
+        np.asarray(P[rs.index, :3], dtype=np.float64) @ plane[:3] + plane[3]
+
+
+def _between_curbs(rs: RingScan, height, prm: LidarParams):
+    """Per position, inside its ring's curb bounds; and per position, both curbs found."""
+    left, right, found = _curb_bounds(rs, height, np.radians(prm.max_span_deg),
+                                      np.radians(prm.max_azimuth_deg), prm.curb_height)
+    r_of = np.searchsorted(rs.ring_ids, rs.ring)
+    return (rs.azimuth >= right[r_of]) & (rs.azimuth <= left[r_of]), found[r_of]
+
+
+def _ground_positions(P: np.ndarray, rs: RingScan, height, prm: LidarParams) -> np.ndarray:
+    return _ground_mask(np.asarray(P[rs.index, 3], dtype=np.float64), rs,
+                        np.radians(prm.max_span_deg), np.radians(prm.max_azimuth_deg),
+                        prm.plane_distance, height, prm.road_start)
+
+
+def _on_positions(P: np.ndarray, rs: RingScan, pos_road: np.ndarray) -> np.ndarray:
+    out = np.zeros(rs.n_points, dtype=bool)
+    out[rs.index] = pos_road
+    return out
+
+
+def road_curbs(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
+    """``"curbs"``: ring by ring between the curb breakpoints left and right of the forward
+    direction (the paper, where curbs exist); within +-``max_azimuth_deg`` when a curb is
+    not found. A curb breakpoint must sit at ``curb_height`` above the ground plane, so
+    that cars and poles are not taken for curbs."""
+    between, _ = _between_curbs(rs, _heights(P, rs, plane), prm)
+    return _on_positions(P, rs, between)
+
+
+def road_ground(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
+    """``"ground"``: LiDAR-only, for roads without curbs: the ground plane's dark asphalt
+    returns (``_ground_mask``); uses no labels."""
+    return _on_positions(P, rs, _ground_positions(P, rs, _heights(P, rs, plane), prm))
+
+
+def road_auto(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
+    """``"auto"`` (default): ``"ground"``, narrowed to the curbs on rings where both curbs
+    are found."""
+    height = _heights(P, rs, plane)  # shared by both estimates
+    between, found = _between_curbs(rs, height, prm)
+    return _on_positions(P, rs, _ground_positions(P, rs, height, prm) & (between | ~found))
+
+
+def road_labels(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
+    """``"labels"``: ORACLE, an upper bound for teaching only: points whose pixel in the
+    ground-truth label image is annotated road or obstacle (``label >= 1``, as the authors'
+    scripts select them). This is the leak of the authors' scripts; never use it for
+    reported test figures."""
+    from ..geometry import pixel_index, project
+
+    out = np.zeros(len(P), dtype=bool)
+    pr = project(P, calib)
+    ij = pixel_index(pr.uv[pr.valid])
+    lab = np.asarray(label)
+    out[np.nonzero(pr.valid)[0]] = lab[ij[:, 1], ij[:, 0]] >= 1
+    return out
+
+
+def road_none(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
+    """``"none"``: every point counts."""
+    return np.ones(len(P), dtype=bool)
+
+
+@dataclass(frozen=True)
+class RoadMethod:
+    """One road estimate of :data:`ROAD_METHODS`.
+
+    Attributes
+    ----------
+    function : ``(points (N, 5), params LidarParams, rs RingScan, plane (4,) or None,
+        label, calib) -> (N,) bool`` the road. ``plane`` is the frame's ground plane,
+        None when it was refused or is not needed; ``label`` and ``calib`` are given only
+        to a method that needs the label.
+    needs_plane : :func:`~smallobs_lite.pipeline.run_frame` fits the ground plane first.
+    needs_label : the ground-truth label image (an oracle: teaching only).
+    """
+
+    function: Callable
+    needs_plane: bool
+    needs_label: bool = False
+
+
+def register_road_method(name: str, function: Callable, *, needs_plane: bool,
+                         needs_label: bool = False) -> RoadMethod:
+    """Add a road estimate to :data:`ROAD_METHODS`: ``LidarParams(road=name)`` then runs
+    it in :func:`~smallobs_lite.pipeline.run_frame`, the :class:`Pipeline`, the widgets
+    and the ablation. ``function``: see :class:`RoadMethod`. A name already taken is
+    refused (remove it from the table first to replace it).
+
+    Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
+    """
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ValueError(f"name: expected an identifier-like string, got {name!r}")
+    if name in ROAD_METHODS:
+        raise ValueError(f"name: road method {name!r} is already registered")
+    if not callable(function):
+        raise TypeError(f"function: expected a callable, got {type(function).__name__}")
+    ROAD_METHODS[name] = method = RoadMethod(function, bool(needs_plane), bool(needs_label))
+    return method
+
+
+for _name, _fn, _plane, _label in [("auto", road_auto, True, False),
+                                   ("curbs", road_curbs, True, False),
+                                   ("ground", road_ground, True, False),
+                                   ("labels", road_labels, False, True),
+                                   ("none", road_none, False, False)]:
+    register_road_method(_name, _fn, needs_plane=_plane, needs_label=_label)
+
+
+def plane_needed(params: LidarParams) -> bool:
+    """Whether the stage uses the ground plane: for the height gate (``max_height``) or
+    for a road method that needs it."""
+    return params.max_height is not None or ROAD_METHODS[params.road].needs_plane
+
+
+def road_mask(points, params: LidarParams | None = None, *, plane, rs: RingScan | None = None,
+              label: np.ndarray | None = None, calib=None, **overrides) -> np.ndarray:
+    """Which points lie on the road ahead, by the method ``params.road``: an entry of
+    :data:`ROAD_METHODS` (``"curbs"``, ``"ground"``, ``"auto"``, ``"labels"``, ``"none"``;
+    each documented at its function, e.g. :func:`road_auto`).
 
     Parameters
     ----------
     points : (N, 5) array_like.
     params : :class:`~smallobs_lite.params.LidarParams`; ``**overrides`` change fields
-        (``road_mask(points, road="curbs")``). ``road`` may also be an (N,) bool array: your
-        own road mask, returned as it is (checked).
+        (``road_mask(points, plane=plane, road="curbs")``).
+    plane : the frame's :func:`ground_plane` ``(a, b, c, d)``, or None (refused, or not
+        needed: :func:`plane_needed`). Without it "ground" and "auto" find no road and
+        "curbs" keeps +-``max_azimuth_deg`` of every ring.
     rs : a :func:`ring_scan` of ``points`` made with the same parameters (computed when
         omitted).
-    plane : a :func:`ground_plane` of ``points`` (fitted when needed and omitted).
-    label, calib : the ground-truth label image and calibration, for ``road="labels"`` only.
-
-    The methods (``params.road``):
-
-    * ``"curbs"`` — ring by ring between the curb breakpoints left and right of the
-      forward direction (the paper, where curbs exist); within +-``max_azimuth_deg``
-      when a curb is not found. A curb breakpoint must sit at ``curb_height`` above the
-      ground plane, so that cars and poles are not taken for curbs.
-    * ``"ground"`` — LiDAR-only for roads without curbs: RANSAC ground plane and dark
-      asphalt returns (see ``_ground_mask``); uses no labels.
-    * ``"auto"`` (default) — ``"ground"``, narrowed to the curbs on rings where both
-      curbs are found.
-    * ``"labels"`` — ORACLE, an upper bound for teaching only: points whose pixel in
-      the ground-truth label image is annotated road or obstacle (``label >= 1``, as the
-      authors' scripts select them). This is the leak of the authors' scripts; never use
-      it for reported test figures.
-    * ``"none"`` — every point counts.
+    label, calib : the ground-truth label image and calibration, for a method that needs
+        the label (``road="labels"``) only.
 
     Returns
     -------
@@ -348,49 +448,17 @@ def road_mask(points, params: LidarParams | None = None, *, rs: RingScan | None 
     Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
     """
     P = np.asarray(points)
-    user = overrides.pop("road") if isinstance(overrides.get("road"), np.ndarray) else None
     prm = resolve(LidarParams, params, overrides)
+    method = ROAD_METHODS[prm.road]
     rs = scan_for(P, prm, rs)
-    n = rs.n_points
-    if user is not None:
-        if user.shape != (n,) or user.dtype != bool:
-            raise ValueError(f"road: a mask must be a bool array of shape ({n},), got "
-                             f"{user.dtype} {user.shape}")
-        return user.copy()
-    road = prm.road
-    out = np.zeros(n, dtype=bool)
-    if road == "none":
-        out[:] = True
-        return out
-    if road == "labels":
+    if method.needs_label:
         if label is None or calib is None:
-            raise ValueError("road='labels' (oracle) needs the ground-truth label image and "
-                             "calib")
-        from ..geometry import pixel_index, project
-
-        pr = project(P, calib)
-        ij = pixel_index(pr.uv[pr.valid])
-        lab = np.asarray(label)
-        out[np.nonzero(pr.valid)[0]] = lab[ij[:, 1], ij[:, 0]] >= 1
-        return out
-    if rs.index.size == 0:
-        return out
-    max_span = np.radians(prm.max_span_deg)
-    max_az = np.radians(prm.max_azimuth_deg)
-    plane = known_plane(P, prm, plane)
-    # Heights of the scan's positions above the plane, shared by both estimates.
-    height = None if plane is None else \
-        np.asarray(P[rs.index, :3], dtype=np.float64) @ plane[:3] + plane[3]
-    if road in ("curbs", "auto"):
-        left, right, found = _curb_bounds(rs, height, max_span, max_az, prm.curb_height)
-        r_of = np.searchsorted(rs.ring_ids, rs.ring)
-        between_curbs = (rs.azimuth >= right[r_of]) & (rs.azimuth <= left[r_of])
-    if road == "curbs":
-        pos_road = between_curbs
+            raise ValueError(f"road={prm.road!r} (oracle) needs the ground-truth label image "
+                             "and calib")
     else:
-        pos_road = _ground_mask(np.asarray(P[rs.index, 3], dtype=np.float64), rs, max_span,
-                                max_az, prm.plane_distance, height, prm.road_start)
-        if road == "auto":  # curbs, where found, narrow the ground estimate further
-            pos_road &= between_curbs | ~found[r_of]
-    out[rs.index] = pos_road
+        label = calib = None
+    out = np.asarray(method.function(P, prm, rs, plane, label, calib))
+    if out.shape != (rs.n_points,) or out.dtype != bool:
+        raise ValueError(f"road method {prm.road!r}: expected a ({rs.n_points},) bool road "
+                         f"mask, got {out.dtype} {out.shape}")
     return out

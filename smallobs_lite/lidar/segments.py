@@ -12,7 +12,6 @@ import numpy as np
 
 from ..params import LidarParams, resolve
 from .breakpoints import RingScan, _interval_mask, _small_segment_positions, scan_for
-from .road import NO_PLANE, known_plane, road_mask
 
 __all__ = ["Segments", "obstacle_segments"]
 
@@ -66,19 +65,16 @@ def _segment_sums(values: np.ndarray, A, B, ring_start, L_ring) -> np.ndarray:
     return out
 
 
-def obstacle_segments(points, params: LidarParams | None = None, *,
-                      rs: RingScan | None = None, road_flags: np.ndarray | None = None,
-                      plane: np.ndarray | None = None, label: np.ndarray | None = None,
-                      calib=None, **overrides) -> Segments:
+def obstacle_segments(points, params: LidarParams | None = None, *, road, plane,
+                      rs: RingScan | None = None, **overrides) -> Segments:
     """Small-obstacle segments: G(A) < 0 then G(B) > 0 on the road, spread < max_span_deg.
 
     Parameters
     ----------
     points : (N, 5) array_like.
     params : :class:`~smallobs_lite.params.LidarParams` (the paper's values by default);
-        ``**overrides`` change fields, e.g. ``obstacle_segments(points, d_th=0.2,
-        road="curbs")``. Used here beyond the breakpoints (:func:`ring_scan`) and the road
-        (:func:`road_mask`):
+        ``**overrides`` change fields, e.g. ``obstacle_segments(points, road=road,
+        plane=plane, d_th=0.2)``. Used here beyond the breakpoints (:func:`ring_scan`):
 
         * ``max_span_deg`` — the paper's 2 deg rule;
         * ``max_range`` — segments farther than this [m] are dropped (the course evaluates
@@ -86,13 +82,16 @@ def obstacle_segments(points, params: LidarParams | None = None, *,
           poles). Breakpoints above the sensor's horizon (elevation >= 0) never count:
           those rays cannot reach a level road;
         * ``max_height`` — a *small* obstacle stands at most this high [m]: breakpoints
-          higher above the RANSAC ground plane (parked cars, walls, the upper part of
-          poles) do not count. None disables the gate (the paper relies on road isolation
-          alone).
-    rs, road_flags, plane : a precomputed ring scan (made with the same parameters, else
-        refused), road mask and ground plane (the sliders and the pipeline reuse them;
-        ``plane=NO_PLANE`` when it was refused, so that it is not fitted again).
-    label, calib : only for ``road="labels"`` (the oracle).
+          higher above the ground plane (parked cars, walls, the upper part of poles) do
+          not count. None disables the gate (the paper relies on road isolation alone).
+    road : (N,) bool the road (:func:`~smallobs_lite.lidar.road.road_mask`, or your own).
+    plane : the ground plane ``(a, b, c, d)`` of the height gate, or None (refused or not
+        fitted: no gate).
+    rs : a precomputed ring scan (made with the same parameters, else refused).
+
+    :func:`~smallobs_lite.pipeline.run_frame` composes the stages (ring scan, ground plane,
+    road, segments): ``run_frame(points).segments`` is this with the road and plane it
+    estimates.
 
     Returns
     -------
@@ -102,22 +101,14 @@ def obstacle_segments(points, params: LidarParams | None = None, *,
     Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
     """
     P = np.asarray(points)
-    if isinstance(overrides.get("road"), np.ndarray):  # a user road mask
-        road_flags = overrides.pop("road")
     prm = resolve(LidarParams, params, overrides)
     rs = scan_for(P, prm, rs)
-    # The ground plane serves the height gate and the label-free road estimates; fit it
-    # once here so that road_mask reuses it.
-    road_needs_plane = road_flags is None and prm.road in ("auto", "ground", "curbs")
-    if prm.max_height is not None or road_needs_plane:
-        plane = known_plane(P, prm, plane)
-    elif plane is NO_PLANE:
-        plane = None
-    known = NO_PLANE if plane is None else plane  # refused: road_mask must not refit it
-    if road_flags is not None:
-        on_road = road_mask(P, prm, rs=rs, road=np.asarray(road_flags))
-    else:
-        on_road = road_mask(P, prm, rs=rs, label=label, calib=calib, plane=known)
+    on_road = np.array(road)  # Segments keeps its own copy
+    if on_road.shape != (rs.n_points,) or on_road.dtype != bool:
+        raise ValueError(f"road: expected a bool mask of shape ({rs.n_points},), got "
+                         f"{on_road.dtype} {on_road.shape}")
+    if plane is not None and np.shape(plane) != (4,):
+        raise ValueError(f"plane: expected (a, b, c, d) or None, got shape {np.shape(plane)}")
     use = (on_road & (P[:, 2] < 0)).take(rs.index)
     use &= rs.range <= prm.max_range
     if prm.max_height is not None and plane is not None:

@@ -1,0 +1,112 @@
+"""Road isolation is one table (issue: one place composes the stages): a method registered
+once runs through run_frame, the Pipeline, the widget and the ablation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smallobs_lite as sol
+from smallobs_lite.data.paths import sample_sequence, samples_root
+from smallobs_lite.lidar.road import ROAD_METHODS, plane_needed, register_road_method
+from smallobs_lite.lidar.segments import obstacle_segments
+
+
+class Band:
+    """A toy road: the points within ``half_width`` m of the forward axis, ahead. Counts
+    its calls and records the plane it was given."""
+
+    def __init__(self, half_width: float = 4.0):
+        self.half_width, self.calls, self.planes = half_width, 0, []
+
+    def __call__(self, points, params, rs, plane, label=None, calib=None):
+        self.calls += 1
+        self.planes.append(plane)
+        return (points[:, 0] > 0) & (np.abs(points[:, 1]) < self.half_width)
+
+
+@pytest.fixture
+def band():
+    """The toy registered as "band" (needs no plane) and "band_plane" (needs one)."""
+    toy, toy_plane = Band(), Band()
+    register_road_method("band", toy, needs_plane=False)
+    register_road_method("band_plane", toy_plane, needs_plane=True)
+    yield toy, toy_plane
+    ROAD_METHODS.pop("band")
+    ROAD_METHODS.pop("band_plane")
+
+
+def _params(road: str, **lidar) -> sol.MethodParams:
+    return sol.MethodParams(lidar=sol.LidarParams(road=road, **lidar))
+
+
+def test_a_registered_road_method_runs_through_run_frame(band):
+    toy, toy_plane = band
+    seq = sample_sequence("test", 0)
+    fr = seq.read_frame(seq.indices[4])
+    want = toy(fr.points, None, None, None)
+    res = sol.run_frame(fr, seq.calibration, _params("band", max_height=None))
+    np.testing.assert_array_equal(res.road, want)
+    assert res.plane is None and toy.planes[-1] is None  # neither needed nor fitted
+    seg = obstacle_segments(fr.points, res.params.lidar, road=want, plane=None)
+    np.testing.assert_array_equal(res.obstacle_mask, seg.mask)
+    assert not (res.obstacle_mask & ~want).any()
+    # The height gate needs the plane whatever the method; a method that needs it gets it.
+    assert sol.run_frame(fr, params=_params("band")).plane is not None
+    res = sol.run_frame(fr, params=_params("band_plane", max_height=None))
+    assert res.plane is not None and toy_plane.planes[-1] is res.plane
+    assert plane_needed(sol.LidarParams(road="band_plane", max_height=None))
+    assert not plane_needed(sol.LidarParams(road="band", max_height=None))
+    # The table is the parameter's vocabulary: a name it lacks is refused by LidarParams.
+    with pytest.raises(ValueError, match=r"lidar.road: expected one of \(.*'band'"):
+        sol.LidarParams(road="bnad")
+
+
+def test_a_registered_road_method_runs_through_the_pipeline_and_the_widget(band):
+    from smallobs_lite.course.widgets import BreakpointExplorer
+
+    toy, _ = band
+    seq = sample_sequence("test", 0)
+    prm = _params("band")
+    pipe = sol.Pipeline("aggregation", prm)
+    for k in seq.indices[:3]:
+        got = pipe.run(seq.read_frame(k), seq)
+        np.testing.assert_array_equal(got.road, toy(got.points, None, None, None))
+    fr = seq.read_frame(seq.indices[4])
+    w = BreakpointExplorer(fr, seq.calibration, prm)
+    calls = toy.calls
+    segs, _ = w.recompute(d_th=0.3)
+    np.testing.assert_array_equal(w.road, toy(fr.points, None, None, None))
+    np.testing.assert_array_equal(segs.road, w.road)
+    assert toy.calls == calls + 1  # the slider reuses the road, as with the built-in ones
+
+
+def test_a_registered_road_method_runs_through_the_ablation(band, tmp_path):
+    from smallobs_lite.ablation import AblationSettings, run_ablation
+    from smallobs_lite.params import RefineParams, TrainParams
+
+    toy, _ = band
+    tiny = TrainParams(iters=2, eval_every=2, batch=2, crop=(48, 64))
+    s = AblationSettings(seeds=1, configs=("cm/true-s5",), max_frames=2, base=None,
+                         train=tiny, calib_frames=2, refine=RefineParams(max_iters=5),
+                         method=_params("band"), checkpoints=())
+    rec = run_ablation(samples_root(), s, out=tmp_path, progress=False)
+    assert rec["settings"]["method"]["lidar"]["road"] == "band"
+    # Every map of every split it built came through the toy (2 frames a sequence).
+    assert toy.calls >= 2 * 3
+
+
+def test_registering_is_checked(band):
+    with pytest.raises(ValueError, match="'band' is already registered"):
+        register_road_method("band", Band(), needs_plane=False)
+    with pytest.raises(TypeError, match="function: expected a callable"):
+        register_road_method("other", 3, needs_plane=False)
+    with pytest.raises(ValueError, match="name: expected an identifier"):
+        register_road_method("two words", Band(), needs_plane=False)
+    register_road_method("broken", lambda *a: np.ones(3, bool), needs_plane=False)
+    try:
+        pts = sample_sequence("test", 0).read_points(0)
+        with pytest.raises(ValueError, match=r"road method 'broken': expected a \(\d+,\) bool"):
+            sol.run_frame(pts, params=_params("broken"))
+    finally:
+        ROAD_METHODS.pop("broken")
