@@ -12,6 +12,7 @@ from collections.abc import Sequence as Seq
 
 import numpy as np
 
+from .maps.temporal import PROPAGATORS
 from .params import MethodParams, RefineParams, TrainParams
 
 __all__ = ["main", "build_parser"]
@@ -735,7 +736,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--extrinsics", default="calib", choices=["calib", "coarse"],
                     help="extrinsics of the maps: each sequence's calib.json T_cam_lidar "
                     "(default) or its T_cam_lidar_coarse")
-    sp.add_argument("--temporal", default="aggregation", choices=["aggregation", "forward"],
+    sp.add_argument("--temporal", default="aggregation", choices=list(PROPAGATORS),
                     help="temporal propagation of rgb+cm+tp (default: the paper's "
                     "template aggregation)")
     train_flags(sp)

@@ -24,16 +24,18 @@ from .data.camera import Calibration
 from .data.truth import true_pose
 from .lidar.breakpoints import RingScan, ring_scan
 from .lidar.road import ROAD_METHODS, ground_plane, plane_needed, road_mask
-from .lidar.segments import Segments, obstacle_segments
+from .lidar.segments import Segments, mask_segments, obstacle_segments
 from .maps.confidence import confidence_map
-from .maps.temporal import ForwardProjector, TemporalAggregator, lidar_rois
+from .maps.temporal import PROPAGATORS
 from .params import MethodParams
 
 __all__ = ["FrameResult", "run_frame", "diagnose", "Pipeline", "MAP_KINDS"]
 
-#: How a :class:`Pipeline` builds each frame's map: this scan only, forward projection of
-#: past detections by odometry (Table 5's baseline), or template-matching aggregation.
-MAP_KINDS = ("current", "forward", "aggregation")
+#: How a :class:`Pipeline` builds each frame's map: this scan only ("current"), or one of
+#: the temporal propagations of :data:`smallobs_lite.maps.temporal.PROPAGATORS`: forward
+#: projection of past detections by odometry (Table 5's baseline), template-matching
+#: aggregation (the paper's).
+MAP_KINDS = ("current",) + tuple(PROPAGATORS)
 
 
 @dataclass
@@ -44,9 +46,11 @@ class FrameResult:
     ----------
     points : (N, 5) float32 the scan.
     obstacle_mask : (N,) bool the obstacle points.
-    scan, plane, road, segments : the stages' outputs (None for a mask-only ``detector``):
+    scan, plane, road, segments : the stages' outputs:
         :class:`~smallobs_lite.lidar.breakpoints.RingScan`, ground plane ``(a, b, c, d)``
         or None, (N,) bool road estimate, :class:`~smallobs_lite.lidar.segments.Segments`.
+        For a mask-only ``detector``: plane and road None, the segments its mask's runs
+        (:func:`~smallobs_lite.lidar.segments.mask_segments`).
     cmap : (H, W) float32 confidence map of this scan, or None without a calibration.
     temporal_map : (H, W) float32 after temporal propagation (set by :class:`Pipeline`
         for ``kind`` "forward" / "aggregation"), else None.
@@ -223,13 +227,17 @@ def run_frame(frame, calib: Calibration | None = None, params: MethodParams | No
         t.update(breakpoints=(t1 - t0) * 1e3, plane=(t2 - t1) * 1e3, road=(t3 - t2) * 1e3,
                  segments=(t4 - t3) * 1e3)
     else:
-        rs = plane = road = seg = None
+        plane = road = None
         mask = np.asarray(detector(P), dtype=bool)
         if mask.shape != (len(P),):
             raise ValueError(f"detector: expected a ({len(P)},) obstacle mask, got shape "
                              f"{mask.shape}")
+        t1 = time.perf_counter()
+        # The mask's runs give temporal propagation the segment ends it places ROIs at.
+        rs = ring_scan(P, lp)
+        seg = mask_segments(P, mask, lp, rs=rs)
         t4 = time.perf_counter()
-        t["detector"] = (t4 - t0) * 1e3
+        t.update(detector=(t1 - t0) * 1e3, segments=(t4 - t1) * 1e3)
     cmap = None
     if calib is not None:
         cmap = confidence_map(P[mask], calib, prm.confidence, T_cam_lidar=T_cam_lidar)
@@ -258,8 +266,9 @@ class Pipeline:
     extrinsics : None (each sequence's ``T_cam_lidar``), ``"coarse"`` (its
         ``T_cam_lidar_coarse``), a (4, 4) array, or a dict ``{sequence name: (4, 4)}``
         (e.g. refined ones).
-    detector : None (the geometric detector) or a callable ``points -> (N,) bool``; only
-        with ``kind="current"``, since temporal aggregation needs segments.
+    detector : None (the geometric detector) or a callable ``points -> (N,) bool``, with
+        every kind (its mask's runs are its segments: :func:`~smallobs_lite.lidar.
+        segments.mask_segments`).
     poses : "odometry" (each frame's odometry) or "true" (the synthetic ground-truth
         poses, an upper bound for forward projection).
 
@@ -276,9 +285,6 @@ class Pipeline:
             raise ValueError(f"kind: expected one of {MAP_KINDS}, got {kind!r}")
         if poses not in ("odometry", "true"):
             raise ValueError(f"poses: expected 'odometry' or 'true', got {poses!r}")
-        if detector is not None and kind != "current":
-            raise ValueError(f"detector: a mask-only detector works with kind='current' only "
-                             f"(got kind={kind!r}); temporal propagation needs segments")
         if not (extrinsics is None or (isinstance(extrinsics, str) and extrinsics == "coarse")
                 or isinstance(extrinsics, dict) or np.shape(extrinsics) == (4, 4)):
             raise ValueError("extrinsics: expected None, 'coarse', a (4, 4) T_cam_lidar or a "
@@ -311,13 +317,9 @@ class Pipeline:
         return c.with_extrinsics(np.asarray(ext, dtype=np.float64))
 
     def _new_state(self) -> None:
-        tp = self.params.temporal
-        if self.kind == "forward":
-            self.state = ForwardProjector(self.calib, tp, self.params.confidence)
-        elif self.kind == "aggregation":
-            self.state = TemporalAggregator(self.calib, tp)
-        else:
-            self.state = None
+        propagator = PROPAGATORS.get(self.kind)  # "current": none
+        self.state = None if propagator is None else \
+            propagator.from_params(self.calib, self.params)
 
     def reset(self) -> None:
         """Forget the history (the next frame starts afresh)."""
@@ -350,16 +352,10 @@ class Pipeline:
                               label=label)
         elif lidar.params != self.params:
             raise ValueError("lidar: that FrameResult was made with other parameters")
-        if self.kind == "current":
+        if self.state is None:  # "current"
             return lidar
         t0 = time.perf_counter()
-        pose = self._pose(frame, seq)
-        pts = lidar.obstacle_points
-        if self.kind == "forward":
-            tmap = self.state.step(lidar.cmap, pts, pose, frame.index)
-        else:
-            rois = lidar_rois(lidar.points, lidar.segments, self.calib, self.params.temporal)
-            tmap = self.state.step(frame.image, lidar.cmap, rois, pose, frame.index, pts)
+        tmap = self.state.propagate(lidar, frame.image, self._pose(frame, seq), frame.index)
         timings = dict(lidar.timings, temporal=(time.perf_counter() - t0) * 1e3)
         return FrameResult(points=lidar.points, obstacle_mask=lidar.obstacle_mask,
                            scan=lidar.scan, plane=lidar.plane, road=lidar.road,

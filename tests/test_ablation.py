@@ -108,8 +108,6 @@ def test_map_extrinsics_and_detector_options():
     assert true.max() == 1.0 and not np.array_equal(coarse, true)
     none = Pipeline("current", detector=lambda p: np.zeros(len(p), bool))(fr, seq)
     assert none.max() == 0.0
-    with pytest.raises(ValueError, match="kind='current' only"):
-        Pipeline("aggregation", detector=lambda p: np.zeros(len(p), bool))
     with pytest.raises(KeyError, match=seq.name):
         Pipeline("current", extrinsics={"other": np.eye(4)})(fr, seq)
     with pytest.raises(ValueError, match="detector: expected a"):

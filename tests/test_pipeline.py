@@ -82,7 +82,8 @@ def test_run_frame_without_calibration_and_with_a_detector():
     res = sol.run_frame(pts)
     assert res.cmap is None and res.segments is not None
     none = sol.run_frame(pts, seq.calibration, detector=lambda p: np.zeros(len(p), bool))
-    assert none.segments is None and none.cmap.max() == 0
+    assert len(none.segments) == 0 and none.plane is None and none.road is None
+    assert none.cmap.max() == 0
     with pytest.raises(ValueError, match="detector: expected a"):
         sol.run_frame(pts, detector=lambda p: np.zeros(3, bool))
     with pytest.raises(TypeError, match="MethodParams"):
@@ -137,3 +138,60 @@ def test_parameters_reach_every_stage():
     t = sol.Pipeline("aggregation", sol.MethodParams(temporal=sol.TemporalParams(history=1)))
     t(fr, seq)
     assert t.state._h.history == 1
+
+
+@pytest.mark.parametrize("kind", sol.pipeline.MAP_KINDS)
+def test_a_mask_only_detector_runs_through_every_map_kind(kind):
+    """One detector contract: a detector that returns only a mask gets segments from its
+    mask's runs (mask_segments), which temporal propagation places its ROIs at. Given the
+    geometric detector's own mask it makes the geometric pipeline's maps."""
+    from smallobs_lite.lidar.baselines import ransac_obstacles
+
+    seq = sample_sequence("test", 0)
+
+    def geometric_mask(points):
+        return sol.run_frame(points).obstacle_mask
+
+    plain = sol.Pipeline(kind)
+    as_mask = sol.Pipeline(kind, detector=geometric_mask)
+    ransac = sol.Pipeline(kind, detector=ransac_obstacles)
+    propagated = 0
+    for k in seq.indices[:6]:
+        fr = seq.read_frame(k)
+        want = plain.run(fr, seq)
+        got = as_mask.run(fr, seq)
+        np.testing.assert_array_equal(got.obstacle_mask, want.obstacle_mask)
+        np.testing.assert_array_equal(got.map, want.map)
+        np.testing.assert_array_equal(got.segments.first, want.segments.first)
+        np.testing.assert_array_equal(got.segments.last, want.segments.last)
+        res = ransac.run(fr, seq)
+        assert res.map.shape == (seq.calibration.height, seq.calibration.width)
+        assert res.segments.mask.sum() == res.obstacle_mask.sum() > 0
+        if kind != "current":
+            assert res.temporal_map is not None
+            propagated += int((res.temporal_map > res.cmap).any())
+    if kind == "aggregation":  # past RANSAC detections were pasted into later maps
+        assert propagated > 0
+
+
+def test_mask_segments_are_the_runs_of_the_mask_on_each_ring():
+    from smallobs_lite.lidar.breakpoints import ring_scan
+    from smallobs_lite.lidar.segments import mask_segments
+
+    seq = sample_sequence("test", 0)
+    pts = seq.read_points(seq.indices[3])
+    rs = ring_scan(pts)
+    mask = np.zeros(len(pts), bool)
+    r0 = rs.index[rs.start[2]:rs.end[2]]  # ring 2's returns in azimuth order
+    mask[r0[10:15]] = True
+    mask[r0[20:21]] = True
+    mask[r0[-3:]] = True  # the ring's last returns: not joined to its first
+    seg = mask_segments(pts, mask, rs=rs)
+    assert seg.ring.tolist() == [int(rs.ring_ids[2])] * 3
+    assert seg.first.tolist() == [r0[10], r0[20], r0[-3]]
+    assert seg.last.tolist() == [r0[14], r0[20], r0[-1]]
+    assert seg.n_points.tolist() == [5, 1, 3]
+    assert seg.mean_range[0] == pytest.approx(rs.range[rs.start[2] + 10:rs.start[2] + 15].mean())
+    assert len(mask_segments(pts, np.zeros(len(pts), bool), rs=rs)) == 0
+    with pytest.raises(ValueError, match="mask: expected a bool mask"):
+        mask_segments(pts, np.zeros(3, bool))

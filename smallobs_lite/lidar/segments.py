@@ -13,7 +13,7 @@ import numpy as np
 from ..params import LidarParams, resolve
 from .breakpoints import RingScan, _interval_mask, _small_segment_positions, scan_for
 
-__all__ = ["Segments", "obstacle_segments"]
+__all__ = ["Segments", "obstacle_segments", "mask_segments"]
 
 
 @dataclass
@@ -131,3 +131,50 @@ def obstacle_segments(points, params: LidarParams | None = None, *, road, plane,
     return Segments(ring=rs.ring[A], first=rs.index[A], last=rs.index[last_pos],
                     span_deg=np.degrees(spread), mean_range=mean_range,
                     n_points=count.astype(np.int64), mask=mask, G=G, road=on_road)
+
+
+def mask_segments(points, mask, params: LidarParams | None = None, *,
+                  rs: RingScan | None = None, **overrides) -> Segments:
+    """The segments of an obstacle mask (a mask-only detector's, e.g. RANSAC or Conv-1D):
+    on each ring, every run of flagged returns consecutive in azimuth is one segment.
+
+    Temporal propagation places its ROIs at segment ends (:func:`~smallobs_lite.maps.
+    temporal.lidar_rois`); this gives a detector that returns only a mask those ends, so
+    that every temporal kind runs with every detector. On the geometric detector's own
+    mask it gives its segments back, except that two segments which touch become one.
+
+    Parameters
+    ----------
+    points : (N, 5) array_like; mask : (N,) bool the obstacle points.
+    params, rs, ``**overrides`` : as in :func:`obstacle_segments` (the ring scan orders
+        each ring by azimuth).
+
+    Returns
+    -------
+    Segments, with ``span_deg`` from the first to the last flagged return (no breakpoints
+    bound them), ``mask`` the mask given and ``road`` all True (the detector applied its
+    own road, if any).
+    """
+    P = np.asarray(points)
+    prm = resolve(LidarParams, params, overrides)
+    rs = scan_for(P, prm, rs)
+    m = np.asarray(mask)
+    if m.shape != (rs.n_points,) or m.dtype != bool:
+        raise ValueError(f"mask: expected a bool mask of shape ({rs.n_points},), got "
+                         f"{m.dtype} {m.shape}")
+    on = m[rs.index]
+    ring_of = np.repeat(np.arange(rs.ring_ids.size), rs.end - rs.start)
+    same = ring_of[1:] == ring_of[:-1]
+    begins, ends = on.copy(), on.copy()
+    begins[1:] &= ~(on[:-1] & same)
+    ends[:-1] &= ~(on[1:] & same)
+    A, L = np.flatnonzero(begins), np.flatnonzero(ends)
+    csum = np.concatenate([[0.0], np.cumsum(rs.range)])
+    count = L - A + 1
+    G = np.zeros(rs.n_points, np.int8)
+    G[rs.index] = rs.G
+    return Segments(ring=rs.ring[A], first=rs.index[A], last=rs.index[L],
+                    span_deg=np.degrees(rs.azimuth[L] - rs.azimuth[A]),
+                    mean_range=(csum[L + 1] - csum[A]) / count,
+                    n_points=count.astype(np.int64), mask=m.copy(), G=G,
+                    road=np.ones(rs.n_points, bool))

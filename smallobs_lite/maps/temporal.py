@@ -40,7 +40,7 @@ from .confidence import splat_gaussians
 
 __all__ = [
     "ROI", "HistoryFrame", "lidar_rois", "match_template", "TemporalAggregator",
-    "ForwardProjector",
+    "ForwardProjector", "PROPAGATORS",
 ]
 
 
@@ -192,12 +192,36 @@ class TemporalAggregator:
         self._h = _History(p)
         self.last_matches: list[dict] = []
 
+    @classmethod
+    def from_params(cls, calib: Calibration, params) -> TemporalAggregator:
+        """Built from a :class:`~smallobs_lite.params.MethodParams` (its ``temporal``):
+        the constructor every propagator of :data:`PROPAGATORS` shares."""
+        return cls(calib, params.temporal)
+
     @property
     def resets(self) -> int:
         return self._h.resets
 
     def reset(self) -> None:
         self._h.buf.clear()
+
+    def propagate(self, lidar, image: np.ndarray, pose=None,
+                  index: int | None = None) -> np.ndarray:
+        """The interface every propagator shares: this frame's map from its LiDAR result.
+
+        Parameters
+        ----------
+        lidar : the frame's :class:`~smallobs_lite.pipeline.FrameResult` (its ``cmap``,
+            ``points``, ``segments`` and obstacle points are used).
+        image : (H, W, 3) uint8 the frame's image; pose : T_world_lidar or None;
+        index : frame number.
+
+        Returns
+        -------
+        (H, W) float32 the propagated map (:meth:`step`, ROIs from :func:`lidar_rois`).
+        """
+        rois = lidar_rois(lidar.points, lidar.segments, self.calib, self.params)
+        return self.step(image, lidar.cmap, rois, pose, index, lidar.obstacle_points)
 
     def _predict(self, roi: ROI, past: HistoryFrame, pose):
         """Predicted centre in the current image and the search radius."""
@@ -287,8 +311,20 @@ class ForwardProjector:
         self.T = calib.T_cam_lidar if T_cam_lidar is None else T_cam_lidar
         self._h = _History(self.params)
 
+    @classmethod
+    def from_params(cls, calib: Calibration, params) -> ForwardProjector:
+        """Built from a :class:`~smallobs_lite.params.MethodParams` (its ``temporal`` and
+        ``confidence``), as every propagator of :data:`PROPAGATORS`."""
+        return cls(calib, params.temporal, params.confidence)
+
     def reset(self) -> None:
         self._h.buf.clear()
+
+    def propagate(self, lidar, image: np.ndarray | None = None, pose=None,
+                  index: int | None = None) -> np.ndarray:
+        """The interface every propagator shares (:meth:`TemporalAggregator.propagate`):
+        :meth:`step` with the frame's map and obstacle points; the image is not used."""
+        return self.step(lidar.cmap, lidar.obstacle_points, pose, index)
 
     def step(self, cmap: np.ndarray, points: np.ndarray, pose=None,
              index: int | None = None) -> np.ndarray:
@@ -316,3 +352,10 @@ class ForwardProjector:
                                             cmap=np.zeros((0, 0), np.float32), rois=[],
                                             pose=pose, points=np.asarray(points)[:, :3]))
         return out
+
+
+#: The temporal propagations, name -> class: each is built by ``from_params(calib,
+#: method_params)`` and called once per frame, in order, by ``propagate(lidar, image, pose,
+#: index) -> map``. :class:`~smallobs_lite.pipeline.Pipeline` adds "current" (no
+#: propagation) to make its ``MAP_KINDS``.
+PROPAGATORS = {"forward": ForwardProjector, "aggregation": TemporalAggregator}

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..data.labels import to_three_classes
 from ..maps.confidence import downscale_max
+from ..maps.temporal import PROPAGATORS
 from ..params import MethodParams, TrainParams
 
 __all__ = ["INPUTS", "SegmentationSet", "build_set", "frame_input", "downscale_max"]
@@ -97,8 +98,8 @@ def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = No
     seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
     if not seqs:
         raise ValueError("build_set: the split has no sequences")
-    if temporal not in ("aggregation", "forward"):
-        raise ValueError(f"temporal: expected 'aggregation' or 'forward', got {temporal!r}")
+    if temporal not in PROPAGATORS:
+        raise ValueError(f"temporal: expected one of {tuple(PROPAGATORS)}, got {temporal!r}")
     prm = params if params is not None else MethodParams()
     kind = {"rgb+cm": "current", "rgb+cm+tp": temporal}.get(input)
     xs, ys, frames, full = [], [], [], []
