@@ -101,11 +101,11 @@ import time
 t0 = time.perf_counter()
 import numpy as np
 import torch
-from smallobs_lite.segmenter.model import CompactSegmenter
+from smallobs_lite.segmenter.model import build_model
 from smallobs_lite.segmenter.train import predict
 t1 = time.perf_counter()
 torch.manual_seed(0)
-model = CompactSegmenter(4)
+model = build_model(4)
 x = np.random.default_rng(0).random((1, 4, 180, 320), dtype=np.float32)
 t2 = time.perf_counter()
 predict(model, x)
@@ -239,11 +239,11 @@ def _bench_segmenter(frames: int, repeats: int, threads: int) -> dict[str, float
     import torch
 
     from .params import TrainParams
-    from .segmenter.model import CompactSegmenter, class_weights, train_step
+    from .segmenter.model import build_model, class_weights, train_step
 
     tp = TrainParams()
     torch.manual_seed(0)
-    model = CompactSegmenter(4, tp.widths).eval()
+    model = build_model(4, tp).eval()
     x = torch.rand(max(frames, 8), 4, 180, 320)
     out = {"parameters": float(sum(p.numel() for p in model.parameters())),
            "threads": float(torch.get_num_threads())}

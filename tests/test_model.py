@@ -80,3 +80,41 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
         load_checkpoint(tmp_path / "bad.pt")
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "none.pt")
+
+
+def test_every_network_is_built_from_its_configuration(tmp_path):
+    """One factory (issue: one place composes): a checkpoint's configuration rebuilds the
+    network it saved, a broken one is refused naming the file and the field, and training
+    builds its network through the same factory (same seed, same weights)."""
+    from smallobs_lite.params import TrainParams
+    from smallobs_lite.segmenter.model import (
+        build_model,
+        load_checkpoint,
+        model_from_config,
+        save_checkpoint,
+    )
+
+    torch.manual_seed(3)
+    a = build_model(4, TrainParams(widths=(8, 16, 16, 16)))
+    torch.manual_seed(3)
+    b = CompactSegmenter(4, widths=(8, 16, 16, 16))
+    for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
+        assert ka == kb and torch.equal(va, vb)
+    assert a.config == {"in_channels": 4, "widths": [8, 16, 16, 16]}
+    assert model_from_config(a.config).config == a.config
+    path = save_checkpoint(tmp_path / "m.pt", a, {"input": "rgb+cm"})
+    m, cfg = load_checkpoint(path)
+    assert cfg["widths"] == [8, 16, 16, 16] and m.config == a.config
+    with pytest.raises(ValueError, match="widths: expected 4 positive integers"):
+        model_from_config({"in_channels": 4, "widths": [8, 16]})
+    with pytest.raises(ValueError, match="in_channels: expected 3"):
+        model_from_config({"in_channels": 5, "widths": [8, 16, 16, 16]})
+    with pytest.raises(ValueError, match=r"lacks \['widths'\]"):
+        model_from_config({"in_channels": 4})
+    import json
+
+    bad = torch.load(path, weights_only=True)
+    bad["config_json"] = json.dumps({"in_channels": 4, "widths": [8, 0, 16, 16]})
+    torch.save(bad, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match=r"bad\.pt: widths"):
+        load_checkpoint(tmp_path / "bad.pt")

@@ -22,8 +22,12 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from ..params import TrainParams
+
 __all__ = [
     "CompactSegmenter",
+    "build_model",
+    "model_from_config",
     "widen_first_conv",
     "class_weights",
     "train_step",
@@ -48,10 +52,13 @@ class CompactSegmenter(nn.Module):
     Parameters
     ----------
     in_channels : 3 (RGB) or 4 (RGB + confidence map).
-    widths : channels of the four resolution levels.
+    widths : channels of the four resolution levels (``TrainParams.widths``).
+
+    The package builds every network through :func:`model_from_config` (a checkpoint's
+    configuration) or :func:`build_model` (a training's parameters).
     """
 
-    def __init__(self, in_channels: int = 4, widths=(16, 32, 48, 64)):
+    def __init__(self, in_channels: int = 4, widths=TrainParams.widths):
         super().__init__()
         if in_channels not in (3, 4):
             raise ValueError(f"in_channels: expected 3 (RGB) or 4 (RGB + CM), got "
@@ -82,6 +89,38 @@ class CompactSegmenter(nn.Module):
         return self.head(x)
 
 
+def model_from_config(config: dict, source: str = "config") -> CompactSegmenter:
+    """The network a configuration describes: ``{"in_channels": 3 or 4, "widths": [4
+    ints]}`` (a model's ``config``, saved in every checkpoint; other keys are ignored).
+    The one place the package builds a :class:`CompactSegmenter`; ``source`` names the
+    configuration in errors (a checkpoint's path).
+
+    Explained in ``notebooks/06_training_a_4_channel_segmenter.ipynb``.
+    """
+    if not isinstance(config, dict):
+        raise ValueError(f"{source}: expected a dict, got {type(config).__name__}")
+    missing = [k for k in ("in_channels", "widths") if k not in config]
+    if missing:
+        raise ValueError(f"{source}: the network configuration lacks {missing}")
+    widths = config["widths"]
+    if not (isinstance(widths, (list, tuple)) and len(widths) == 4 and all(
+            isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in widths)):
+        raise ValueError(f"{source}: widths: expected 4 positive integers, got {widths!r}")
+    if config["in_channels"] not in (3, 4) or isinstance(config["in_channels"], bool):
+        raise ValueError(f"{source}: in_channels: expected 3 (RGB) or 4 (RGB + CM), got "
+                         f"{config['in_channels']!r}")
+    return CompactSegmenter(int(config["in_channels"]), tuple(widths))
+
+
+def build_model(in_channels: int, params: TrainParams | None = None) -> CompactSegmenter:
+    """A new network for ``in_channels`` inputs with the widths of ``params`` (a
+    :class:`~smallobs_lite.params.TrainParams`; the recipe's by default), initialised
+    from torch's current seed."""
+    widths = (params if params is not None else TrainParams()).widths
+    return model_from_config({"in_channels": in_channels, "widths": list(widths)},
+                             "train (TrainParams.widths, in_channels)")
+
+
 def widen_first_conv(model: CompactSegmenter, init: str = "zero") -> CompactSegmenter:
     """Turn a trained 3-channel model into a 4-channel one (RGB + confidence map).
 
@@ -96,7 +135,7 @@ def widen_first_conv(model: CompactSegmenter, init: str = "zero") -> CompactSegm
                          f"{model.config['in_channels']} channels")
     if init not in ("zero", "mean"):
         raise ValueError(f"init: expected 'zero' or 'mean', got {init!r}")
-    wide = CompactSegmenter(4, model.config["widths"])
+    wide = model_from_config({**model.config, "in_channels": 4})
     state = {k: v.clone() for k, v in model.state_dict().items()}
     old = state["enc.0.0.weight"]  # (out, 3, 3, 3)
     extra = torch.zeros_like(old[:, :1]) if init == "zero" else old.mean(1, keepdim=True)
@@ -175,6 +214,6 @@ def load_checkpoint(path, in_channels: int | None = None) -> tuple[CompactSegmen
     if in_channels is not None and config.get("in_channels") != in_channels:
         raise ValueError(f"{path}: checkpoint has {config.get('in_channels')} input channels "
                          f"({config.get('input', 'unknown input')}), expected {in_channels}")
-    model = CompactSegmenter(config["in_channels"], config["widths"])
+    model = model_from_config(config, str(path))
     model.load_state_dict(ckpt["state_dict"])
     return model, config

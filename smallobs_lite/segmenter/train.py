@@ -14,7 +14,7 @@ import torch
 from ..evaluation.segmentation import SegmentationMetrics
 from ..params import TrainParams, resolve
 from .inputs import SegmentationSet
-from .model import CompactSegmenter, class_weights, train_step, widen_first_conv
+from .model import CompactSegmenter, build_model, class_weights, train_step, widen_first_conv
 
 __all__ = ["predict", "predict_logits", "evaluate_set", "validate_at_point",
            "score_full_resolution", "selection_score", "SELECTION", "train_segmenter",
@@ -302,9 +302,9 @@ def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_ev
     elif train.x.shape[1] == 4 and p.paired_init:
         # The same start as the RGB network of this seed, with the map's weights at 0:
         # rows of a table differ only by what the map adds (paired comparison).
-        model = widen_first_conv(CompactSegmenter(3, p.widths), "zero")
+        model = widen_first_conv(build_model(3, p), "zero")
     else:
-        model = CompactSegmenter(train.x.shape[1], p.widths)
+        model = build_model(train.x.shape[1], p)
     model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     w = class_weights(np.bincount(train.y.ravel(), minlength=3)).to(device) \
