@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from .data.truth import has_truth
-from .params import LidarParams, MethodParams, RefineParams, TrainParams
+from .params import BaselineParams, LidarParams, MethodParams, RefineParams, TrainParams
 
 __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
            "format_tables", "refine_split_extrinsics", "refine_pooled_extrinsics",
@@ -133,7 +133,7 @@ class AblationSettings:
     train: TrainParams = field(default_factory=lambda: TrainParams(iters=300, lr=1e-3))
     method: MethodParams = field(default_factory=MethodParams)
     refine: RefineParams = field(default_factory=RefineParams)
-    conv1d_epochs: int = 15
+    conv1d_epochs: int = BaselineParams.conv1d_epochs
     conv1d_sequences: int = 6
     #: Configurations whose seed-0 network is saved as a reference checkpoint (with its
     #: validation curve) under ``<out>/checkpoints/`` when the run has them (chapters 07

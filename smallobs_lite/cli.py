@@ -1,7 +1,8 @@
 """Command-line interface: ``python -m smallobs_lite <command> ...``.
 
-Each subcommand is a thin wrapper over a package function, so that what the CLI does
-can also be done, and is explained, in a notebook.
+Each subcommand checks its arguments, calls package functions and reports or saves what
+they return, so that what the CLI computes can also be done, and is explained, in a
+notebook.
 """
 
 from __future__ import annotations
@@ -613,9 +614,10 @@ def _cmd_frame(args: argparse.Namespace) -> int:
 def _cmd_params(args: argparse.Namespace) -> int:
     import json
 
-    from .params import describe
+    from .params import BaselineParams, describe
 
-    objs = {"method": MethodParams(), "refine": RefineParams(), "train": TrainParams()}
+    objs = {"method": MethodParams(), "refine": RefineParams(), "train": TrainParams(),
+            "baselines": BaselineParams()}
     if args.json:
         print(json.dumps({k: v.to_dict() for k, v in objs.items()}, indent=1))
         return 0

@@ -14,6 +14,7 @@ ConfidenceParams    Gaussian confidence maps                                    
 TemporalParams      temporal propagation (template matching, forward proj.)     §III-C
 RefineParams        Hausdorff refinement of the extrinsics                      §IV-C
 TrainParams         training the compact segmenter                              §IV-D
+BaselineParams      the RANSAC and Conv-1D LiDAR baselines (Table 4)              §VI
 MethodParams        the four map-building stages together (what a map depends on)
 ==================  ==========================================================  =======
 
@@ -26,7 +27,6 @@ Explained in ``notebooks/02_breakpoint_geometry.ipynb`` (how the stages are conf
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
 
@@ -40,6 +40,7 @@ __all__ = [
     "RefineParams",
     "TrainParams",
     "MethodParams",
+    "BaselineParams",
     "ROAD_METHODS",
     "ENGINES",
     "LOSSES",
@@ -53,6 +54,11 @@ __all__ = [
 #: function and one :func:`~smallobs_lite.lidar.road.register_road_method` call. It lives
 #: here because the stages import this module, not the other way round.
 ROAD_METHODS: dict = {}
+#: The measured azimuth step theta (when ``LidarParams.theta_deg`` is None): the median of
+#: a ring's steps below AZIMUTH_STEP_MAX_DEG (larger ones are gaps, not steps), or
+#: AZIMUTH_STEP_FALLBACK_DEG (a VLP-16 at 10 Hz) when a scan has none.
+AZIMUTH_STEP_MAX_DEG = 1.0
+AZIMUTH_STEP_FALLBACK_DEG = 0.2
 #: Engines of :func:`smallobs_lite.lidar.breakpoints.ring_scan`.
 ENGINES = ("auto", "numpy", "numba")
 #: Per-sample reductions of the Hausdorff loss.
@@ -171,9 +177,6 @@ class Params:
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{source}: {exc}") from None
 
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=1)
-
 
 @dataclass(frozen=True)
 class LidarParams(Params):
@@ -274,6 +277,39 @@ class ConfidenceParams(Params):
     def validate(self) -> None:
         self._positive("sigma")
         self._positive("radius", allow_none=True)
+
+
+@dataclass(frozen=True)
+class BaselineParams(Params):
+    """The LiDAR baselines the geometric detector is compared with (the paper's Table 4):
+    RANSAC road-plane outliers and the Conv-1D point classifier
+    (:mod:`smallobs_lite.lidar.baselines`). The paper gives neither's settings.
+
+    Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
+    """
+
+    stage: ClassVar[str] = "baselines"
+
+    ransac_distance: float = _f(0.05, "m", "inlier distance of the RANSAC baseline's plane "
+                                "fit to the road points")
+    ransac_min_height: float = _f(0.05, "m", "an outlier of that plane is an obstacle point "
+                                  "from this height above it (up to LidarParams.max_height)")
+    ransac_iterations: int = _f(300, "", "hypotheses of that plane fit")
+    conv1d_epochs: int = _f(15, "", "training epochs of the Conv-1D baseline")
+    conv1d_lr: float = _f(3e-3, "", "its Adam learning rate")
+    conv1d_width: int = _f(16, "channels", "its convolutions' channels")
+    conv1d_val_fraction: float = _f(0.2, "", "the last share of its training scans held out "
+                                    "to choose its decision threshold (best F1)")
+
+    def validate(self) -> None:
+        self._positive("ransac_distance", "ransac_iterations", "conv1d_epochs", "conv1d_lr",
+                       "conv1d_width")
+        if not 0.0 <= self.ransac_min_height:
+            raise ValueError(f"baselines.ransac_min_height: expected >= 0, got "
+                             f"{self.ransac_min_height}")
+        if not 0.0 <= self.conv1d_val_fraction < 1.0:
+            raise ValueError(f"baselines.conv1d_val_fraction: expected in [0, 1), got "
+                             f"{self.conv1d_val_fraction}")
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,9 @@ def test_defaults_are_written_once():
     from pathlib import Path
 
     names = {"sigma", "d_th", "history", "threshold", "max_span_deg", "theta_deg",
-             "eval_every", "max_range", "max_height", "gap_factor", "half"}
+             "eval_every", "max_range", "max_height", "gap_factor", "half", "distance",
+             "min_height", "epochs", "lr", "width", "val_fraction", "widths",
+             "conv1d_epochs"}
     root = Path(sol.__file__).parent
     found = []
     for f in root.rglob("*.py"):
@@ -97,4 +99,12 @@ def test_defaults_are_written_once():
                 found += [f"{f.relative_to(root)}:{node.name}({k.arg}={d.value!r})"
                           for k, d in pairs if k.arg in names and isinstance(d, ast.Constant)
                           and d.value is not None]
-    assert not found, found
+            # dataclass fields (Conv1DDetector.max_range, AblationSettings.conv1d_epochs)
+            if isinstance(node, ast.ClassDef):
+                found += [f"{f.relative_to(root)}:{node.name}.{st.target.id}={st.value.value!r}"
+                          for st in node.body if isinstance(st, ast.AnnAssign)
+                          and isinstance(st.target, ast.Name) and st.target.id in names
+                          and isinstance(st.value, ast.Constant)
+                          and st.value.value is not None]
+    # The sensor's datasheet range (100 m), not the detector's max_range.
+    assert not [x for x in found if x != "synth/sensors.py:VLP16.max_range=100.0"], found

@@ -142,7 +142,7 @@ def test_thread_counts_are_checked_named_and_restored():
         with pytest.raises(ValueError, match="threads"), torch_threads(bad):
             pass
         with pytest.raises(ValueError, match=r"Conv1DDetector\.threads"):
-            Conv1DDetector(model=None, threads=bad)
+            Conv1DDetector(model=None, threshold=0.5, threads=bad)
     with torch_threads(np.int64(1)) as n:  # a numpy integer is a whole number too
         assert n == 1 and torch.get_num_threads() == 1
     before = torch.get_num_threads()

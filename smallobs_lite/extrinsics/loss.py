@@ -48,6 +48,11 @@ __all__ = ["CROP_MARGIN", "distance_transform", "PackedSamples", "Terms", "pack"
 #: How far [px] around a mask's box its distance transform is kept exact and packed: a
 #: point farther out is far from converged, and only needs a value that grows outwards.
 CROP_MARGIN = 64
+#: Points nearer the camera plane than this [m] count as behind it for the loss: they pay
+#: the image diagonal plus a penalty growing with the depth they lack, where a projection
+#: would grow without bound as the depth nears 0. A margin of its own, wider than
+#: ``geometry.project``'s ``min_depth`` (0.1 m), which only decides visibility.
+MIN_DEPTH_M = 0.5
 
 
 def distance_transform(mask: np.ndarray, margin: int | None = None) -> np.ndarray:
@@ -183,7 +188,7 @@ class PackedSamples:
     def n_segments(self) -> int:
         return int(self.seg_a.numel())
 
-    def project(self, K, T, z_min: float = 0.5):
+    def project(self, K, T, z_min: float = MIN_DEPTH_M):
         """Pixel coordinates (u, v), depth z and the in-front mask of every point: the
         pinhole with skew and, when the camera has one, OpenCV's radial-tangential lens
         (the model of :func:`smallobs_lite.geometry.project`), differentiable."""
@@ -202,7 +207,7 @@ class PackedSamples:
                     y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
         return K[0, 0] * x + K[0, 1] * y + K[0, 2], K[1, 1] * y + K[1, 2], z, front
 
-    def terms(self, K, T, z_min: float = 0.5, extras: bool = True) -> Terms:
+    def terms(self, K, T, z_min: float = MIN_DEPTH_M, extras: bool = True) -> Terms:
         """The three quantities of the module docstring at ``T`` (torch, differentiable).
 
         ``extras=False`` computes the Hausdorff term only (``centre`` and ``slack`` are

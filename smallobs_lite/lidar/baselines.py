@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..optional import check_threads, import_torch, torch_threads
-from ..params import LidarParams, resolve
+from ..params import BaselineParams, LidarParams, resolve
 from .breakpoints import ring_scan
 from .road import fit_plane_ransac, ground_plane, road_mask
 
@@ -28,9 +28,10 @@ __all__ = [
 ]
 
 
-def ransac_obstacles(points, params: LidarParams | None = None, *, distance: float = 0.05,
-                     min_height: float = 0.05, label=None, calib=None,
-                     **overrides) -> np.ndarray:
+def ransac_obstacles(points, params: LidarParams | None = None, *,
+                     distance: float = BaselineParams.ransac_distance,
+                     min_height: float = BaselineParams.ransac_min_height, label=None,
+                     calib=None, **overrides) -> np.ndarray:
     """Obstacle points as the outliers of a RANSAC plane fitted to the road points.
 
     Parameters
@@ -41,7 +42,8 @@ def ransac_obstacles(points, params: LidarParams | None = None, *, distance: flo
         label-free by default), ``max_height`` and ``max_range`` [m] (farther points are
         ignored); ``**overrides`` change fields.
     distance : inlier distance of this baseline's plane fit [m]
-        (:func:`smallobs_lite.lidar.road.fit_plane_ransac`, 300 hypotheses).
+        (:func:`smallobs_lite.lidar.road.fit_plane_ransac`, with
+        ``BaselineParams.ransac_iterations`` hypotheses).
     min_height : an outlier counts as an obstacle point between ``min_height`` and
         ``params.max_height`` above the fitted plane [m].
     label, calib : only for ``road="labels"`` (the oracle).
@@ -63,7 +65,7 @@ def ransac_obstacles(points, params: LidarParams | None = None, *, distance: flo
     cand = on_road & fin & (np.linalg.norm(np.where(fin[:, None], xyz, 0), axis=1) <= max_range)
     if cand.sum() < 10:
         return out
-    fit, inl = fit_plane_ransac(xyz[cand], distance, 300)
+    fit, inl = fit_plane_ransac(xyz[cand], distance, BaselineParams.ransac_iterations)
     h = xyz[cand] @ fit[:3] + fit[3]
     idx = np.nonzero(cand)[0]
     out[idx] = ~inl & (h > min_height) & (h <= max_height)
@@ -125,7 +127,7 @@ class RingConv1D:
     """Factory for the small 1-D CNN: each ring is a circular sequence of azimuth bins."""
 
     @staticmethod
-    def build(channels: int = 5, width: int = 16):
+    def build(channels: int = 5, width: int = BaselineParams.conv1d_width):
         torch = import_torch()
         nn = torch.nn
 
@@ -153,8 +155,10 @@ class Conv1DDetector:
     """A trained Conv-1D point classifier; call it on a scan to get the obstacle mask."""
 
     model: object
-    threshold: float = 0.5
-    max_range: float = 60.0
+    #: Probability from which a point is an obstacle (``train_conv1d`` chooses it on its
+    #: held-out scans).
+    threshold: float
+    max_range: float = LidarParams.max_range
     #: torch's CPU threads (None: ``optional.TORCH_THREADS``), fixed so that a scan gets
     #: the same probabilities on every machine.
     threads: int | None = None
@@ -195,9 +199,11 @@ def _training_arrays(scans, labels, rings: int, columns: slice):
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(ms)
 
 
-def train_conv1d(scans, labels, epochs: int = 15, lr: float = 3e-3, seed: int = 0,
-                 width: int = 16, val_fraction: float = 0.2, progress: bool = False,
-                 threads: int | None = None) -> Conv1DDetector:
+def train_conv1d(scans, labels, epochs: int = BaselineParams.conv1d_epochs,
+                 lr: float = BaselineParams.conv1d_lr, seed: int = 0,
+                 width: int = BaselineParams.conv1d_width,
+                 val_fraction: float = BaselineParams.conv1d_val_fraction,
+                 progress: bool = False, threads: int | None = None) -> Conv1DDetector:
     """Train the Conv-1D baseline on scans with per-point labels (CPU, under a minute).
 
     Parameters
@@ -205,7 +211,8 @@ def train_conv1d(scans, labels, epochs: int = 15, lr: float = 3e-3, seed: int = 
     scans : list of (N_i, 5) arrays, e.g. from :func:`smallobs_lite.synth.lidar_only_scans`
         (scenes that no evaluation split contains).
     labels : list of (N_i,) class labels (obstacle = label >= 2).
-    epochs, lr, seed, width : training settings (Adam, torch seed, channels).
+    epochs, lr, seed, width : training settings (Adam, torch seed, channels; defaults in
+        :class:`~smallobs_lite.params.BaselineParams`).
     threads : torch's CPU threads (default ``optional.TORCH_THREADS``): fixed, so that a
         seed gives the same detector on every machine.
     val_fraction : the last share of the scans is held out to choose the decision

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import LidarParams, resolve
+from ..params import AZIMUTH_STEP_FALLBACK_DEG, AZIMUTH_STEP_MAX_DEG, LidarParams, resolve
 
 __all__ = [
     "predict_range", "RingScan", "ring_scan", "scan_for", "detect_breakpoints",
@@ -93,12 +93,12 @@ def _measured_step(ring: np.ndarray, az: np.ndarray) -> float:
     d = np.diff(az[::4]) / 4.0
     same = ring[4::4] == ring[:-4:4] if ring.size > 4 else np.zeros(0, bool)
     d = d[: same.size][same]
-    d = d[(d > 1e-6) & (d < np.radians(1.0))]
+    d = d[(d > 1e-6) & (d < np.radians(AZIMUTH_STEP_MAX_DEG))]
     if d.size == 0:
         d = np.diff(az)[(ring[1:] == ring[:-1])]
-        d = d[(d > 1e-6) & (d < np.radians(1.0))]
+        d = d[(d > 1e-6) & (d < np.radians(AZIMUTH_STEP_MAX_DEG))]
     if d.size == 0:
-        return float(np.radians(0.2))
+        return float(np.radians(AZIMUTH_STEP_FALLBACK_DEG))
     # The steps take a few quantised values, and selection on thousands of near-equal
     # values is slow: the median of an evenly spread subsample of 1,024 is as good.
     if d.size > 1024:
@@ -351,11 +351,11 @@ def breakpoints_loop(points, params: LidarParams | None = None, **overrides) -> 
         for k in range(4, len(seq), 4):
             if seq[k][0] == seq[k - 4][0]:
                 st = (seq[k][1] - seq[k - 4][1]) / 4.0
-                if 1e-6 < st < math.radians(1.0):
+                if 1e-6 < st < math.radians(AZIMUTH_STEP_MAX_DEG):
                     steps.append(st)
         if len(steps) > 1024:
             steps = steps[:: len(steps) // 1024]
-        theta = sorted(steps)[len(steps) // 2] if steps else math.radians(0.2)
+        theta = sorted(steps)[len(steps) // 2] if steps else math.radians(AZIMUTH_STEP_FALLBACK_DEG)
     two_cos = 2.0 * math.cos(theta)
     out = np.zeros(P.shape[0], dtype=np.int8)
     for ring in sorted(rings):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..optional import has_numba
+from ..params import AZIMUTH_STEP_FALLBACK_DEG, AZIMUTH_STEP_MAX_DEG
 
 __all__ = ["available", "scan_kernel"]
 
@@ -258,8 +259,8 @@ def scan_kernel(ring, az32, rows, rng32, d_th, theta_deg, gap_factor, suppress_e
     if theta_deg is not None:
         theta = float(np.radians(theta_deg))
     else:
-        theta = float(measured_step(ring_s, az, float(np.radians(1.0)),
-                                    float(np.radians(0.2))))
+        theta = float(measured_step(ring_s, az, float(np.radians(AZIMUTH_STEP_MAX_DEG)),
+                                    float(np.radians(AZIMUTH_STEP_FALLBACK_DEG))))
     out = flags(idx, ring_s, az, rng32, theta, float(d_th), float(gap_factor * theta),
                 float(2.0 * np.cos(theta)), bool(suppress_echoes))
     return (*out, theta)

@@ -207,11 +207,12 @@ def ground_plane(points, params: LidarParams | None = None, **overrides) -> np.n
 
 
 def _ground_mask(intensity: np.ndarray, rs: RingScan, max_span: float, max_azimuth: float,
-                 distance: float, height: np.ndarray | None, start: str = "widest"):
+                 distance: float, height: np.ndarray | None,
+                 start: str = LidarParams.road_start):
     """LiDAR-only road estimate for roads without curbs: ground plane + dark asphalt.
 
-    The RANSAC ground plane (:func:`ground_plane`) of the low points within ``radius``
-    gives the ground; its returns split by intensity (Otsu's threshold: asphalt reflects
+    The RANSAC ground plane (:func:`ground_plane`) gives the ground (returns within
+    ``distance`` [m] of it); its returns split by intensity (Otsu's threshold: asphalt reflects
     less than soil, grass or paint-free kerbs). Per ring the road is one run of asphalt,
     allowed to be interrupted by runs shorter than ``max_span`` (obstacles, lane markings,
     stains): with ``start="ahead"`` the run walked outwards from straight ahead, which
