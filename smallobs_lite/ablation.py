@@ -394,10 +394,13 @@ def config_params(config: dict, method: MethodParams) -> MethodParams:
     return method
 
 
-def _build(config: dict, seqs, settings: AblationSettings, refined: dict, cache: dict,
-           validation: bool = False):
-    """The inputs of one configuration; a validation split also keeps its full-resolution
-    labels and marks the instances within the LiDAR's reach (scored as test is)."""
+def config_inputs(config: dict, seqs, settings: AblationSettings, refined: dict, cache: dict,
+                  validation: bool = False):
+    """The inputs of one configuration (an entry of :data:`CONFIGS`) on ``seqs``, as the
+    ablation builds them: ``refined`` the refined extrinsics by sequence, ``cache`` shared
+    between calls (the Conv-1D detector, the in-range flags). A validation split also
+    keeps its full-resolution labels and marks the instances within the LiDAR's reach
+    (scored as test is)."""
     from .segmenter.inputs import build_set
 
     kw = dict(config)
@@ -480,7 +483,7 @@ def _score(model, data, truth, threads: int, point) -> dict:
     LiDAR's reach; the record keeps every instance's detection, the detections at each
     threshold of the curve (``detected_at``) and, for comparison with earlier records,
     the arg-max scores by the course's 20 % rule (``argmax``)."""
-    from .evaluation.operating import PointScore, _frame_counts, classes_of
+    from .evaluation.operating import PointScore, classes_of, sweep_frame_counts
     from .evaluation.segmentation import SegmentationMetrics
     from .segmenter.train import predict_logits
 
@@ -520,7 +523,7 @@ def _score(model, data, truth, threads: int, point) -> dict:
                                                    "camouflaged", "in_range")}
                              for r in records],
         "detected_at": {f"{t:g}": _bits(np.concatenate(
-            [_frame_counts(fs, ti, point.min_pixels, ps.min_precision)[0]
+            [sweep_frame_counts(fs, ti, point.min_pixels, ps.min_precision)[0]
              for fs in ps.sweeps])) for ti, t in enumerate(ps.thresholds)},
     })
     old = legacy.result()
@@ -753,7 +756,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         """The seed's RGB network (trained once, shared by every row of that seed)."""
         if seed not in bases:
             if "rgb-sets" not in cache:
-                cache["rgb-sets"] = {sp: _build(CONFIGS["rgb"], q, s, refined, cache,
+                cache["rgb-sets"] = {sp: config_inputs(CONFIGS["rgb"], q, s, refined, cache,
                                                 validation=sp == "val")
                                      for sp, q in splits.items() if sp != "test"}
             rgb = cache["rgb-sets"]
@@ -765,7 +768,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
 
     for name in s.configs:
         t = time.perf_counter()
-        sets = {sp: _build(CONFIGS[name], seqs, s, refined, cache, validation=sp == "val")
+        sets = {sp: config_inputs(CONFIGS[name], seqs, s, refined, cache, validation=sp == "val")
                 for sp, seqs in splits.items()}
         t_build = time.perf_counter() - t
         runs = []

@@ -277,13 +277,13 @@ def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str
     Each repeat writes one ``tiny``-preset sequence of ``frames`` frames into a temporary
     folder; the first ``warmup`` frames of each repeat (scene build, caches) are excluded.
     """
-    from .synth.generate import _Timing, generate
+    from .synth.generate import SynthTiming, generate
 
-    tim = _Timing()
+    tim = SynthTiming()
     for _ in range(repeats):
         out = tempfile.mkdtemp(prefix="smallobs-bench-")
         try:
-            t = _Timing()
+            t = SynthTiming()
             generate(out, preset="tiny", frames=frames + warmup, progress=False, timing=t)
             for k in ("raycast", "shading", "writing", "total"):
                 getattr(tim, k).extend(getattr(t, k)[warmup:])

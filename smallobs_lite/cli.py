@@ -263,8 +263,8 @@ def _method_params(args: argparse.Namespace) -> MethodParams:
     return m
 
 
-def _train_params(args: argparse.Namespace, default: TrainParams | None = None,
-                  section: str = "train") -> TrainParams:
+def train_params_of(args: argparse.Namespace, default: TrainParams | None = None,
+                    section: str = "train") -> TrainParams:
     """TrainParams from --params (its ``section``; without one, ``default``), then the
     single-field flags."""
     d = _load_params_file(getattr(args, "params", None))
@@ -323,7 +323,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     out = Path(args.out).expanduser().resolve()
     if (out / "model.pt").exists() and not args.overwrite:
         raise FileExistsError(f"--out {out}: holds a model already (pass --overwrite)")
-    method, tp = _method_params(args), _train_params(args)
+    method, tp = _method_params(args), train_params_of(args)
     root = _data_root(args.data)
     kw = dict(factor=tp.factor, extrinsics=EXTRINSICS[args.extrinsics],
               temporal=args.temporal, progress=True)
@@ -410,7 +410,7 @@ def _cmd_student_copy(args: argparse.Namespace) -> int:
     return 0
 
 
-def _ablate_settings(args: argparse.Namespace):
+def ablate_settings_of(args: argparse.Namespace):
     """The AblationSettings of an ``ablate`` command line."""
     from .ablation import CONFIGS, AblationSettings
 
@@ -418,11 +418,11 @@ def _ablate_settings(args: argparse.Namespace):
     d = AblationSettings()
     if args.from_scratch and args.base_iters is not None:
         raise ValueError("--base-iters: there is no base network with --from-scratch")
-    base = None if args.from_scratch else _train_params(
+    base = None if args.from_scratch else train_params_of(
         argparse.Namespace(params=args.params, iters=args.base_iters, threads=args.threads),
         d.base, "base")
     # From scratch, every row trains with the package's full recipe (TrainParams).
-    train = _train_params(args, TrainParams() if args.from_scratch else d.train)
+    train = train_params_of(args, TrainParams() if args.from_scratch else d.train)
     return AblationSettings(seeds=args.seeds, table1_seeds=args.table1_seeds,
                             configs=configs, max_frames=args.max_frames,
                             calib_frames=args.calib_frames, calibration=args.calibration,
@@ -453,7 +453,7 @@ def _froc_png(record: dict, out) -> str:
 def _cmd_ablate(args: argparse.Namespace) -> int:
     from .ablation import run_ablation
 
-    s = _ablate_settings(args)
+    s = ablate_settings_of(args)
     rec = run_ablation(_data_root(args.data), s, out=args.out)
     from .ablation import format_tables
 

@@ -68,7 +68,7 @@ SEGMENTER_THREADS = available_cores()
 
 
 @functools.lru_cache(maxsize=1)
-def _preload_libusb() -> str | None:
+def preload_libusb() -> str | None:
     """Make libusb-1.0 loadable for Open3D without a system package.
 
     Open3D's wheel links libusb-1.0.so.0. When the system lacks it, the copy shipped by
@@ -94,7 +94,7 @@ def import_open3d():
 
     Raises ``ImportError`` with the one command that fixes a missing library.
     """
-    _preload_libusb()
+    preload_libusb()
     # Only Open3D's ray caster is used (3D views are plotly): its Jupyter web visualiser
     # would print two log lines into every notebook's first cell and start a WebRTC server.
     os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")

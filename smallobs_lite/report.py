@@ -129,7 +129,7 @@ def _segment(frame, calib, checkpoint: Path, history_frames, sequence: str | Non
     """The network's (H, W) classes for this frame, the input kind it was trained on, its
     configuration, and which extrinsics built its maps."""
     from .evaluation.operating import classes_of, obstacle_probability
-    from .segmenter.inputs import _network_input
+    from .segmenter.inputs import network_input
     from .segmenter.model import load_checkpoint
     from .segmenter.runs import checkpoint_threads, inputs_of, operating_point
     from .segmenter.train import predict_logits
@@ -150,7 +150,7 @@ def _segment(frame, calib, checkpoint: Path, history_frames, sequence: str | Non
         for past in history_frames if map_kind != "current" else ():
             pipe(past)
         cm = pipe(frame)
-    x = _network_input(frame.image, cm, kw["factor"])
+    x = network_input(frame.image, cm, kw["factor"])
     logits = predict_logits(model, x[None], threads=checkpoint_threads(cfg))[0]
     # At the operating point the run was selected at (chosen on its validation split).
     size = frame.image.shape[:2]

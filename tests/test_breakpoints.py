@@ -340,9 +340,9 @@ def _widest_runs_loop(ok, rs, max_span):
 
 
 def _curb_bounds_loop(rs, height, max_span, max_azimuth, curb_height):
-    from smallobs_lite.lidar.breakpoints import _small_segment_positions
+    from smallobs_lite.lidar.segments import small_segment_positions
 
-    A, B, _ = _small_segment_positions(rs, np.ones(rs.index.size, bool), max_span)
+    A, B, _ = small_segment_positions(rs, np.ones(rs.index.size, bool), max_span)
     small = np.zeros(rs.index.size, bool)
     small[A] = small[B] = True
     R = rs.ring_ids.size

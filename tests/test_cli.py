@@ -180,11 +180,11 @@ def test_ablate_settings_from_the_command_line(tmp_path):
     """A --params file's train section lands on top of the ablation's fine-tune recipe,
     --from-scratch trains every row with the package's recipe, and the flags that
     contradict each other are refused."""
-    from smallobs_lite.cli import _ablate_settings, build_parser
+    from smallobs_lite.cli import ablate_settings_of, build_parser
     from smallobs_lite.params import TrainParams
 
     def settings(*argv):
-        return _ablate_settings(build_parser().parse_args(["ablate", *argv]))
+        return ablate_settings_of(build_parser().parse_args(["ablate", *argv]))
 
     d = settings()
     assert d.base == TrainParams() and (d.train.iters, d.train.lr) == (300, 1e-3)

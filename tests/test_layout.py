@@ -96,6 +96,44 @@ def test_imports_only_go_down_the_stages():
     assert not bad, bad
 
 
+def private_imports() -> list[str]:
+    """``module -> package.module._name`` for every private name (one leading underscore)
+    a module imports from another package group (``lidar`` from ``segmenter``...)."""
+    out = []
+    for name, f in _modules().items():
+        base = name.split(".") if f.name == "__init__.py" else name.split(".")[:-1]
+        for node in ast.walk(ast.parse(f.read_text())):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                b = base[: len(base) - node.level + 1]
+                mod = ".".join(b + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if not mod.startswith("smallobs_lite") or _group(mod) == _group(name):
+                continue
+            out += [f"{name} -> {mod}.{a.name}" for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")]
+    return out
+
+
+def test_no_private_name_is_imported_across_packages():
+    """A package's private helpers are its own: another package that needs one gets a
+    public, documented name (report.py once built its network input through
+    segmenter.inputs._network_input)."""
+    assert private_imports() == []
+
+
+def test_the_private_import_check_sees_one(tmp_path, monkeypatch):
+    mods = dict(_modules())
+    fake = tmp_path / "fake.py"
+    fake.write_text("from ..segmenter.inputs import _secret\nfrom .ok import _mine\n")
+    mods["smallobs_lite.report.fake"] = fake
+    monkeypatch.setattr(sys.modules[__name__], "_modules", lambda: mods)
+    assert private_imports() == ["smallobs_lite.report.fake -> "
+                                 "smallobs_lite.segmenter.inputs._secret"]
+
+
 def test_the_method_imports_without_the_optional_dependencies():
     """run_frame needs numpy, scipy and OpenCV only: torch, Open3D, numba, matplotlib and
     ipywidgets are not imported by ``import smallobs_lite`` or by running the stage."""

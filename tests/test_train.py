@@ -131,7 +131,7 @@ def test_thread_counts_are_checked_named_and_restored():
 
     import torch
 
-    from smallobs_lite.cli import _train_params
+    from smallobs_lite.cli import train_params_of
     from smallobs_lite.lidar.baselines import Conv1DDetector
     from smallobs_lite.optional import torch_threads
     from smallobs_lite.params import TrainParams
@@ -152,7 +152,7 @@ def test_thread_counts_are_checked_named_and_restored():
         raise RuntimeError("inside")
     assert torch.get_num_threads() == before  # restored after an error too
     args = argparse.Namespace(params=None, iters=None, eval_every=None, threads=3)
-    assert _train_params(args).threads == 3  # --threads reaches the training
+    assert train_params_of(args).threads == 3  # --threads reaches the training
 
 
 def test_the_setup_cell_fixes_torch_threads():

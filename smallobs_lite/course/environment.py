@@ -17,8 +17,8 @@ import numpy as np
 from ..optional import (
     SEGMENTER_THREADS,
     TORCH_THREADS,
-    _preload_libusb,
     import_open3d,
+    preload_libusb,
     torch_device,
 )
 
@@ -167,7 +167,7 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
             problems.append(f"{name} is missing: run `bash setup.sh lab` from the repository")
         elif _vtuple(have) < _vtuple(minimum):
             problems.append(f"{name} {have} is older than {minimum}: run `bash setup.sh lab`")
-    libusb = _preload_libusb()
+    libusb = preload_libusb()
     try:
         import_open3d()
     except ImportError as exc:

@@ -252,8 +252,8 @@ def sweep_frame(p_obstacle: np.ndarray, label: np.ndarray,
     return FrameSweep(sizes, area, overlap, pairs, tuple(thresholds))
 
 
-def _frame_counts(fs: FrameSweep, ti: int, min_pixels: int, min_precision: float,
-                  min_overlap: float = 0.2) -> tuple[np.ndarray, int, int, int]:
+def sweep_frame_counts(fs: FrameSweep, ti: int, min_pixels: int, min_precision: float,
+                       min_overlap: float = 0.2) -> tuple[np.ndarray, int, int, int]:
     """(detected flags (n,), false components, false components by the paper's rule
     (no obstacle pixel), kept components) of a frame at threshold index ``ti``."""
     area, ov, pr = fs.area[ti], fs.overlap[ti], fs.pairs[ti]
@@ -276,7 +276,7 @@ def _totals(frames: list[FrameSweep], ti: int, min_pixels: int, min_precision: f
     tot = {"detected": 0, "instances": 0, "false": 0, "false_paper": 0, "kept": 0}
     flags = []
     for i, fs in enumerate(frames):
-        d, f, fp, k = _frame_counts(fs, ti, min_pixels, min_precision)
+        d, f, fp, k = sweep_frame_counts(fs, ti, min_pixels, min_precision)
         flags.append(d)
         counted = d if select is None else d[select[i]]
         tot["detected"] += int(counted.sum())

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import ROAD_METHODS, LidarParams, resolve
-from .breakpoints import RingScan, _small_segment_positions, scan_for
+from .breakpoints import RingScan, scan_for
+from .segments import small_segment_positions
 
 __all__ = ["ROAD_METHODS", "RoadMethod", "register_road_method", "plane_needed",
            "RANSAC_SUBSAMPLE", "fit_plane_ransac", "plane_tilt_deg", "check_ground_plane",
@@ -37,7 +38,7 @@ def _curb_bounds(rs: RingScan, height: np.ndarray | None, max_span: float,
     [rad] and whether both were found.
     """
     every = np.ones(rs.index.size, bool)
-    A, B, _ = _small_segment_positions(rs, every, max_span)
+    A, B, _ = small_segment_positions(rs, every, max_span)
     in_small = np.zeros(rs.index.size, bool)
     in_small[A] = True
     in_small[B] = True

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import LidarParams, resolve
-from .breakpoints import RingScan, _interval_mask, _small_segment_positions, scan_for
+from .breakpoints import RingScan, scan_for
 
-__all__ = ["Segments", "obstacle_segments", "mask_segments"]
+__all__ = ["Segments", "obstacle_segments", "mask_segments", "small_segment_positions"]
 
 
 @dataclass
@@ -48,6 +48,62 @@ class Segments:
 
     def __len__(self) -> int:
         return int(self.ring.size)
+
+
+def _pairs(rs: RingScan, use: np.ndarray):
+    """Consecutive breakpoints (A, B) of each ring among positions where ``use``, circular.
+
+    Returns positions A, B (int64) and the azimuth spread from A to B [rad].
+    """
+    bp = np.nonzero((rs.G != 0) & use)[0]
+    if bp.size == 0:
+        e = np.zeros(0, np.int64)
+        return e, e, np.zeros(0)
+    r = rs.ring[bp]
+    nxt = np.concatenate([bp[1:], [-1]])
+    change = r[1:] != r[:-1]
+    last_of_ring = np.concatenate([change, [True]])
+    # The last breakpoint of a ring pairs with the ring's first one (360-degree wrap).
+    first_idx = np.flatnonzero(np.concatenate([[True], change]))
+    ring_first = np.repeat(bp[first_idx], np.diff(np.append(first_idx, bp.size)))
+    B = np.where(last_of_ring, ring_first, nxt)
+    A = bp
+    spread = np.mod(rs.azimuth[B] - rs.azimuth[A], 2 * np.pi)
+    return A, B, spread
+
+
+def small_segment_positions(rs: RingScan, use: np.ndarray, max_span: float,
+                            max_width: float | None = None):
+    """The paper's segment rule on a ring scan: consecutive breakpoints A (G < 0) then B
+    (G > 0) among the positions where ``use``, spread less than ``max_span`` [rad] -- or,
+    with ``max_width`` [m], narrower than that at the range of A (chord 2 r sin(spread /
+    2)). Returns positions A, B (int64) and their spreads [rad]; the segment's returns are
+    A .. B-1 (:func:`_interval_mask`). The curb search of the road estimate uses it too.
+    """
+    A, B, spread = _pairs(rs, use)
+    small = spread < max_span
+    if max_width is not None and A.size:
+        small |= 2 * rs.range[A] * np.sin(np.minimum(spread, np.pi) / 2) < max_width
+    keep = (rs.G[A] < 0) & (rs.G[B] > 0) & small & (A != B)
+    return A[keep], B[keep], spread[keep]
+
+
+def _interval_mask(rs: RingScan, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Positions from A (inclusive) to B (exclusive) within each ring, wrap-aware."""
+    m = rs.index.size
+    diff = np.zeros(m + 1, dtype=np.int64)
+    wrap = B < A
+    # Non-wrapping: [A, B). Wrapping: [A, ring end) and [ring start, B).
+    np.add.at(diff, A[~wrap], 1)
+    np.add.at(diff, B[~wrap], -1)
+    if wrap.any():
+        r = np.searchsorted(rs.ring_ids, rs.ring[A[wrap]])
+        np.add.at(diff, A[wrap], 1)
+        np.add.at(diff, rs.end[r], -1)
+        np.add.at(diff, rs.start[r], 1)
+        np.add.at(diff, B[wrap], -1)
+    # Intervals never overlap (consecutive breakpoints), so an int8 running sum is exact.
+    return np.cumsum(diff[:-1].astype(np.int8), dtype=np.int8) > 0
 
 
 def _segment_sums(values: np.ndarray, A, B, ring_start, L_ring) -> np.ndarray:
@@ -114,7 +170,7 @@ def obstacle_segments(points, params: LidarParams | None = None, *, road, plane,
     if prm.max_height is not None and plane is not None:
         P3 = np.asarray(P[rs.index, :3], dtype=np.float64)
         use &= (P3 @ plane[:3] + plane[3]) <= prm.max_height
-    A, B, spread = _small_segment_positions(rs, use, np.radians(prm.max_span_deg),
+    A, B, spread = small_segment_positions(rs, use, np.radians(prm.max_span_deg),
                                             prm.max_width_m)
     G = np.zeros(rs.n_points, np.int8)
     G[rs.index] = rs.G

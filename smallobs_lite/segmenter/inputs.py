@@ -56,7 +56,7 @@ class SegmentationSet:
         return int(self.x.shape[0])
 
 
-def _network_input(image: np.ndarray, cm: np.ndarray | None, factor: int) -> np.ndarray:
+def network_input(image: np.ndarray, cm: np.ndarray | None, factor: int) -> np.ndarray:
     """(C, h, w) float32: RGB area-downscaled to [0, 1], plus the max-downscaled map."""
     import cv2
 
@@ -120,7 +120,7 @@ def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = No
         ys.append(downscale_max(lab, factor).astype(np.int64))
         if full_labels:
             full.append(lab)
-        xs.append(_network_input(fr.image, cm, factor))
+        xs.append(network_input(fr.image, cm, factor))
         frames.append((seq.name, int(k)))
     if not xs:
         raise ValueError("build_set: no labelled frame in the given sequences")
@@ -148,4 +148,4 @@ def frame_input(frame, calib, input: str = "rgb+cm", params: MethodParams | None
                          f"{calib.width}x{calib.height}")
     cm = run_frame(frame, calib, params, detector=detector).cmap if input == "rgb+cm" \
         else None
-    return _network_input(frame.image, cm, factor)
+    return network_input(frame.image, cm, factor)

@@ -117,7 +117,10 @@ PRESETS: dict[str, tuple[SequenceSpec, ...]] = {
 
 
 @dataclass
-class _Timing:
+class SynthTiming:
+    """Seconds per frame of each generator step (raycast, shading, writing, total), one
+    entry a frame; ``generate(..., timing=SynthTiming())`` fills it (``bench synth``)."""
+
     raycast: list[float] = field(default_factory=list)
     shading: list[float] = field(default_factory=list)
     writing: list[float] = field(default_factory=list)
@@ -185,7 +188,7 @@ def _trajectory(rng: np.random.Generator, frames: int, s_start: float):
 
 
 def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
-                      frames: int | None = None, timing: _Timing | None = None,
+                      frames: int | None = None, timing: SynthTiming | None = None,
                       progress=None) -> Path:
     """Render and write one sequence to ``dest`` (atomically: temp folder, then rename)."""
     n = spec.frames if frames is None else frames
@@ -296,7 +299,7 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
 
 
 def _write_frame(tmp: Path, k: int, image_ext: str, cam, scan, odometry, true_pose,
-                 timing: _Timing | None, labelled: bool = True) -> None:
+                 timing: SynthTiming | None, labelled: bool = True) -> None:
     t0 = time.perf_counter()
     name = f"{k:010d}"
     atomic_write_bytes(tmp / "image" / f"{name}{image_ext}", encode_image(cam.image, image_ext))
@@ -331,7 +334,7 @@ def _check_out(out: Path, overwrite: bool) -> Path:
 
 
 def generate(out, preset: str = "samples", seed: int = 0, frames: int | None = None,
-             overwrite: bool = False, progress: bool = True, timing: _Timing | None = None
+             overwrite: bool = False, progress: bool = True, timing: SynthTiming | None = None
              ) -> list[Path]:
     """Generate every sequence of ``preset`` under ``out/{train,val,test}/`` + a manifest.
 

@@ -21,7 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from smallobs_lite.ablation import CONFIGS, AblationSettings, _build, refine_pooled_extrinsics
+from smallobs_lite.ablation import (
+    CONFIGS,
+    AblationSettings,
+    config_inputs,
+    refine_pooled_extrinsics,
+)
 from smallobs_lite.data import load_sequence, load_split
 from smallobs_lite.files import atomic_write_bytes
 from smallobs_lite.segmenter.model import widen_first_conv
@@ -78,7 +83,7 @@ def main() -> int:
             atomic_write_bytes(Path(args.out), (json.dumps(rec, indent=1) + "\n").encode())
 
     cache: dict = {}
-    rgb = {sp: _build(CONFIGS["rgb"], q, s, refined, cache, validation=sp == "val")
+    rgb = {sp: config_inputs(CONFIGS["rgb"], q, s, refined, cache, validation=sp == "val")
            for sp, q in splits.items()}
     bases = {}
     for name, kw in _variants(args.base):
@@ -97,7 +102,7 @@ def main() -> int:
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
             save()
     first = _variants(args.base)[0][0]
-    cm = {sp: _build(CONFIGS["rgb+cm"], q, s, refined, cache, validation=sp == "val")
+    cm = {sp: config_inputs(CONFIGS["rgb+cm"], q, s, refined, cache, validation=sp == "val")
           for sp, q in splits.items()}
     for name, kw in _variants(args.finetune):
         rec["finetune"][name] = {"overrides": kw, "from": first, "runs": []}

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from smallobs_lite.ablation import CONFIGS, AblationSettings, _build, refine_split_extrinsics
+from smallobs_lite.ablation import CONFIGS, AblationSettings, config_inputs, refine_split_extrinsics
 from smallobs_lite.data import load_sequence, load_split
 from smallobs_lite.segmenter.train import selection_score, train_segmenter
 from smallobs_lite.synth.course import course_data
@@ -40,7 +40,7 @@ def main() -> int:
     splits = {sp: [load_sequence(p) for p in load_split(root, sp)] for sp in ("train", "val")}
     refined = refine_split_extrinsics([q for v in splits.values() for q in v], s.calib_frames,
                                       s.refine, s.method.lidar)
-    sets = {sp: _build(CONFIGS[args.input], seqs, s, refined, {}, validation=sp == "val")
+    sets = {sp: config_inputs(CONFIGS[args.input], seqs, s, refined, {}, validation=sp == "val")
             for sp, seqs in splits.items()}
     print(f"{args.input}: {len(sets['train'])} train, {len(sets['val'])} val frames")
     shares = args.obstacle_share or [s.train.obstacle_share] * len(args.weighting)
