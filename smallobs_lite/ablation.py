@@ -246,6 +246,9 @@ def reference_coverage(seqs, truth_keys, method: MethodParams, refined: dict) ->
     return out
 
 
+REFINES_FROM_COARSE = "; the ablation refines from the coarse extrinsics"
+
+
 def refine_split_extrinsics(sequences, calib_frames: int = AblationSettings.calib_frames,
                             refine: RefineParams | None = None,
                             lidar: LidarParams | None = None,
@@ -258,11 +261,11 @@ def refine_split_extrinsics(sequences, calib_frames: int = AblationSettings.cali
     "error_after": (deg, cm) or None, "loss": (before, after) px}}``; errors only where
     the sequence has synthetic ground truth.
     """
-    from .data import Sequence, load_sequence
+    from .data import as_sequences
     from .extrinsics.refine import extrinsic_error, make_samples, refine_extrinsics
 
     out = {}
-    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    seqs = as_sequences(sequences)
     it = seqs
     if progress:
         from tqdm.auto import tqdm
@@ -270,11 +273,8 @@ def refine_split_extrinsics(sequences, calib_frames: int = AblationSettings.cali
         it = tqdm(seqs, desc="refine extrinsics", unit="seq")
     for seq in it:
         c = seq.calibration
-        if c.T_cam_lidar_coarse is None:
-            raise ValueError(f"{seq.path / 'calib.json'}: field 'T_cam_lidar_coarse' is "
-                             "absent; the ablation refines from the coarse extrinsics")
+        T0 = c.coarse(f"{seq.path / 'calib.json'}", REFINES_FROM_COARSE)
         frames = _labelled(seq)[:calib_frames]
-        T0 = c.T_cam_lidar_coarse
         samples = make_samples(seq, frames=frames, select="detector", T_init=T0,
                                params=refine, lidar=lidar)
         entry = {"frames": [int(k) for k in frames]}
@@ -312,7 +312,7 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
     holds the refinement's summary (frames, samples, loss, per-axis errors where the
     truth is known).
     """
-    from .data import Sequence, load_sequence
+    from .data import as_sequences
     from .extrinsics.refine import (
         axis_errors,
         extrinsic_error,
@@ -321,19 +321,13 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
         same_rig,
     )
 
-    def as_seq(s):
-        return s if isinstance(s, Sequence) else load_sequence(s)
-
-    train = [as_seq(s) for s in train]
-    seqs = [as_seq(s) for s in sequences]
+    train = as_sequences(train)
+    seqs = as_sequences(sequences)
     same_rig([s.calibration for s in train + seqs], "the ablation's sequences (pooled "
              "calibration: use calibration='per-sequence' for sequences of several rigs)",
              names=[s.name for s in train + seqs])
     c = train[0].calibration
-    if c.T_cam_lidar_coarse is None:
-        raise ValueError(f"{train[0].path / 'calib.json'}: field 'T_cam_lidar_coarse' is "
-                         "absent; the ablation refines from the coarse extrinsics")
-    T0 = c.T_cam_lidar_coarse
+    T0 = c.coarse(f"{train[0].path / 'calib.json'}", REFINES_FROM_COARSE)
     samples = pool_samples(train, frames_per_sequence=calib_frames, select="detector",
                            T_init=T0, params=refine, lidar=lidar)
     used: dict[str, set[int]] = {}

@@ -13,8 +13,10 @@ from collections.abc import Sequence as Seq
 
 import numpy as np
 
+from .data.sequence import SPLITS
 from .maps.temporal import PROPAGATORS
 from .params import MethodParams, RefineParams, TrainParams
+from .segmenter.inputs import INPUTS
 
 __all__ = ["main", "build_parser"]
 
@@ -129,10 +131,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                  start="T_cam_lidar_coarse" if args.init == "coarse" else "T_cam_lidar")
     seq = seqs[0]
     c = seq.calibration
-    if args.init == "coarse" and c.T_cam_lidar_coarse is None:
-        raise ValueError(f"{seq.path / 'calib.json'}: field 'T_cam_lidar_coarse' is absent; "
-                         "use --init current")
-    T0 = c.T_cam_lidar_coarse if args.init == "coarse" else c.T_cam_lidar
+    T0 = c.coarse(f"{seq.path / 'calib.json'}", "; use --init current") \
+        if args.init == "coarse" else c.T_cam_lidar
     out = Path(args.out).expanduser().resolve() if args.out else None
     if out is not None and out.exists() and not args.overwrite:
         raise FileExistsError(f"--out {out}: exists (pass --overwrite to replace it)")
@@ -731,7 +731,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_calibrate)
 
     sp = sub.add_parser("train", help="train the compact segmenter (model selection on val)")
-    sp.add_argument("--input", default="rgb+cm+tp", choices=["rgb", "rgb+cm", "rgb+cm+tp"])
+    sp.add_argument("--input", default="rgb+cm+tp", choices=list(INPUTS))
     sp.add_argument("--data", default="course", help="dataset root with train/ val/, or "
                     "'course' (generated on first use) or 'samples'")
     sp.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
@@ -757,7 +757,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("evaluate", help="evaluate a trained run on a split (full resolution, "
                         "inputs rebuilt with the parameters the run was trained with)")
     sp.add_argument("run", help="run folder written by 'train'")
-    sp.add_argument("--split", default="test", choices=["train", "val", "test"])
+    sp.add_argument("--split", default="test", choices=list(SPLITS))
     sp.add_argument("--data", default=None, help="dataset root (default: the training one)")
     sp.add_argument("--save-predictions", default=None,
                     help="write one PNG (0/1/2) per frame here, named like the labels")

@@ -304,10 +304,7 @@ class Pipeline:
         if ext is None:
             return c
         if isinstance(ext, str):
-            if c.T_cam_lidar_coarse is None:
-                raise ValueError(f"{where}: field 'T_cam_lidar_coarse' is absent "
-                                 "(extrinsics='coarse')")
-            return c.with_extrinsics(c.T_cam_lidar_coarse)
+            return c.with_extrinsics(c.coarse(where, " (extrinsics='coarse')"))
         if isinstance(ext, dict):
             if seq is None or seq.name not in ext:
                 name = "(no sequence)" if seq is None else repr(seq.name)

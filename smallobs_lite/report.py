@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .data.labels import CLASS_COLOURS
 from .geometry import pixel_index, project
 from .params import LidarParams, MethodParams
 from .pipeline import FrameResult, Pipeline, run_frame
@@ -33,7 +34,7 @@ from .pipeline import FrameResult, Pipeline, run_frame
 __all__ = ["overlay_image", "confidence_image", "segmentation_image", "write_frame_report",
            "detected_obstacles"]
 
-_CLASS_BGR = np.array([[60, 60, 60], [200, 120, 40], [40, 40, 230]], np.uint8)
+_CLASS_BGR = np.round(np.array(CLASS_COLOURS)[:, ::-1] * 255).astype(np.uint8)
 
 
 def _bgr(image: np.ndarray) -> np.ndarray:
@@ -97,7 +98,9 @@ def confidence_image(image: np.ndarray, cmap: np.ndarray) -> np.ndarray:
 
 
 def segmentation_image(image: np.ndarray, classes: np.ndarray) -> np.ndarray:
-    """(H, W, 3) BGR uint8: off-road grey, road blue, obstacle red, blended over the image."""
+    """(H, W, 3) BGR uint8: the classes in :data:`smallobs_lite.data.labels.CLASS_COLOURS`
+    (off-road grey, road purple, obstacle yellow, as the course draws them), blended over
+    the image."""
     out = _bgr(image).astype(np.float32)
     col = _CLASS_BGR[np.clip(classes, 0, 2)].astype(np.float32)
     return (out * 0.5 + col * 0.5).astype(np.uint8)

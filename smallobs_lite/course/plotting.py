@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..data.camera import Calibration
+from ..data.labels import CLASS_COLOURS as DATA_CLASS_COLOURS
 from ..data.rings import ring_profile
 from ..geometry import project
 from ..params import TemporalParams
@@ -50,7 +51,7 @@ LABEL_NAMES = ("off-road", "road", "stone", "brick", "plastic", "cardboard", "wo
                "animal", "tyre", "cone")
 #: RGB colours (0..1) for label values 0..9: off-road grey, road purple, obstacles warm.
 LABEL_COLOURS = np.array([
-    [0.35, 0.35, 0.35], [0.50, 0.30, 0.65], [1.00, 0.85, 0.10], [0.95, 0.35, 0.10],
+    *DATA_CLASS_COLOURS, [0.95, 0.35, 0.10],
     [0.10, 0.80, 0.95], [0.85, 0.60, 0.30], [0.55, 0.85, 0.25], [1.00, 0.40, 0.70],
     [0.95, 0.95, 0.95], [1.00, 0.55, 0.00],
 ])

@@ -32,6 +32,7 @@ from .sequence import (
     SPLITS,
     Frame,
     Sequence,
+    as_sequences,
     check_points,
     load_sequence,
     load_split,
@@ -48,5 +49,5 @@ __all__ = [
     "VLP16_LASER_TO_RING", "assign_rings", "azimuth_deg", "elevation_deg", "keep_rings",
     "ring_profile", "rings_closest_to", "rings_from_scan_order",
     "SPLITS", "Frame", "Sequence", "check_points", "load_sequence", "load_split", "write_frame",
-    "scan_problems",
+    "scan_problems", "as_sequences",
 ]

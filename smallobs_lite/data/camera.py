@@ -228,6 +228,13 @@ class Calibration:
     def cy(self) -> float:
         return float(self.K[1, 2])
 
+    def coarse(self, where: str, why: str) -> np.ndarray:
+        """``T_cam_lidar_coarse``, or a ``ValueError`` naming ``where`` (the calib.json)
+        and ``why`` it is needed when the calibration has none."""
+        if self.T_cam_lidar_coarse is None:
+            raise ValueError(f"{where}: field 'T_cam_lidar_coarse' is absent{why}")
+        return self.T_cam_lidar_coarse
+
     def with_extrinsics(self, T_cam_lidar) -> Calibration:
         """A copy with another ``T_cam_lidar`` (e.g. the coarse or a refined one)."""
         return Calibration(

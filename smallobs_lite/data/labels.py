@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["to_three_classes", "obstacle_instances"]
+__all__ = ["to_three_classes", "obstacle_instances", "CLASS_COLOURS"]
+
+#: RGB colours (0..1) of the three classes 0 off-road (grey), 1 road (purple), 2 small
+#: obstacle (yellow): the one scheme the course's figures and the ``frame`` report's
+#: ``segmentation.png`` draw with.
+CLASS_COLOURS = ((0.35, 0.35, 0.35), (0.50, 0.30, 0.65), (1.00, 0.85, 0.10))
 
 
 _FOUR = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]])

@@ -35,6 +35,7 @@ __all__ = [
     "Frame",
     "Sequence",
     "load_sequence",
+    "as_sequences",
     "load_split",
     "check_points",
     "SPLITS",
@@ -363,6 +364,12 @@ def load_sequence(
         calib = published_calibration()
     return Sequence(path, calib, SequenceFiles(frames, images, scans, labels, odom), offset,
                     invalid_points)
+
+
+def as_sequences(items) -> list[Sequence]:
+    """Each of ``items`` as a :class:`Sequence`: a Sequence as it is, a folder opened with
+    :func:`load_sequence` (what every function that takes "sequences or folders" does)."""
+    return [s if isinstance(s, Sequence) else load_sequence(s) for s in items]
 
 
 def load_split(root, split: str) -> list[Path]:

@@ -25,12 +25,19 @@ from ..files import load_npy, read_uint16_png
 from ..geometry import pose_from_odometry
 
 __all__ = [
-    "DISTANCE_BANDS", "TRUTH_DIR", "truth_path", "has_truth", "true_pose", "instance_image",
-    "point_labels", "obstacles", "visible_instances", "frame_truth",
+    "DISTANCE_BANDS", "bands_of", "TRUTH_DIR", "truth_path", "has_truth", "true_pose",
+    "instance_image", "point_labels", "obstacles", "visible_instances", "frame_truth",
 ]
 
 #: Distance bands [m] of every by-distance table (chapters 02, 03, 07): 0-10 ... 50-60 m.
 DISTANCE_BANDS = tuple((lo, lo + 10) for lo in range(0, 60, 10))
+
+
+def bands_of(distance: float, bands=DISTANCE_BANDS) -> list[int]:
+    """Indices of the ``bands`` ``(lo, hi)`` [m] holding ``distance`` (``lo <= d < hi``):
+    the one rule every table by distance bins with (one index for bands that do not
+    overlap; none for a distance outside them, or NaN)."""
+    return [b for b, (lo, hi) in enumerate(bands) if lo <= distance < hi]
 
 #: The folder of a sequence that holds the synthetic ground truth.
 TRUTH_DIR = "ground_truth"

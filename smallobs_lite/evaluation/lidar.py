@@ -12,8 +12,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..data import Sequence, load_sequence
-from ..data.truth import DISTANCE_BANDS, frame_truth
+from ..data import as_sequences
+from ..data.truth import DISTANCE_BANDS, bands_of, frame_truth
 from ..geometry import project
 from ..params import LidarParams
 
@@ -39,7 +39,7 @@ def evaluate_lidar(sequences, detectors: dict[str, Callable], bands=DISTANCE_BAN
     pixels in the image, *hittable* when at least one LiDAR return lies on it, and *hit*
     when the detector flags at least one of those returns.
     """
-    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    seqs = as_sequences(sequences)
     res = {name: {"tp": 0, "fp": 0, "fn": 0,
                   "band_counts": np.zeros((len(bands), 3), np.int64)} for name in detectors}
     for seq in seqs:
@@ -64,9 +64,8 @@ def evaluate_lidar(sequences, detectors: dict[str, Callable], bands=DISTANCE_BAN
                 hit_ids = set(np.unique(inst[pred & gt]).tolist())
                 hittable_ids = set(np.unique(inst[gt]).tolist())
                 for i, dist in visible.items():
-                    for b, (lo, hi) in enumerate(bands):
-                        if lo <= dist < hi:
-                            r["band_counts"][b] += [1, i in hittable_ids, i in hit_ids]
+                    for b in bands_of(dist, bands):
+                        r["band_counts"][b] += [1, i in hittable_ids, i in hit_ids]
     out = {}
     for name, r in res.items():
         tp, fp, fn = r["tp"], r["fp"], r["fn"]

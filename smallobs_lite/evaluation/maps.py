@@ -14,8 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..data import Sequence, load_sequence
-from ..data.truth import DISTANCE_BANDS, visible_instances
+from ..data import as_sequences
+from ..data.truth import DISTANCE_BANDS, bands_of, visible_instances
 from ..params import MethodParams
 from ..pipeline import Pipeline, run_frame
 
@@ -62,7 +62,7 @@ def coverage_by_band(sequences, maps: dict[str, Callable], bands=DISTANCE_BANDS,
     name -> {"covered", "visible", "rate", "off_mass", "bands": [{"band", "visible",
     "covered", "rate"}]}.
     """
-    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    seqs = as_sequences(sequences)
     acc = {n: {"counts": np.zeros((len(bands), 2), np.int64), "mass": []} for n in maps}
     for seq in seqs:
         for k in seq.indices:
@@ -78,9 +78,8 @@ def coverage_by_band(sequences, maps: dict[str, Callable], bands=DISTANCE_BANDS,
                 for i, dist in visible.items():
                     if i not in big:
                         continue
-                    for b, (lo, hi) in enumerate(bands):
-                        if lo <= dist < hi:
-                            acc[name]["counts"][b] += [1, i in cov]
+                    for b in bands_of(dist, bands):
+                        acc[name]["counts"][b] += [1, i in cov]
     out = {}
     for name, a in acc.items():
         rows = [{"band": f"{lo}-{hi} m", "visible": int(v), "covered": int(c),
@@ -124,7 +123,7 @@ def evaluate_temporal(sequences, params: MethodParams | None = None,
     Explained in ``notebooks/04_temporal_matching.ipynb``.
     """
     prm = params if params is not None else MethodParams()
-    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    seqs = as_sequences(sequences)
     pipes = {"current scan only": Pipeline("current", prm),
              "forward (odometry)": Pipeline("forward", prm),
              "forward (true poses)": Pipeline("forward", prm, poses="true"),

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..data.labels import obstacle_instances, to_three_classes
+from ..data.truth import DISTANCE_BANDS, bands_of
 
 __all__ = ["frame_counts", "SegmentationMetrics", "bootstrap_idr", "bootstrap_mean",
            "bootstrap_seeds_obstacles"]
@@ -166,7 +167,7 @@ class SegmentationMetrics:
     """
 
     restrict_to_road: bool = False
-    bands: tuple = tuple((lo, lo + 10) for lo in range(0, 60, 10))
+    bands: tuple = DISTANCE_BANDS
     confusion: np.ndarray = field(default_factory=lambda: np.zeros((3, 3), np.int64))
     instances: int = 0
     detected: int = 0
@@ -207,9 +208,8 @@ class SegmentationMetrics:
             self.band_counts = np.zeros((len(self.bands), 4), np.int64)
         for d, det, px, hit in zip(c["distances"], c["detected_flags"], c["instance_pixels"],
                                    c["instance_hits"], strict=False):
-            for b, (lo, hi) in enumerate(self.bands):
-                if lo <= d < hi:
-                    self.band_counts[b] += [1, det, px, hit]
+            for b in bands_of(d, self.bands):
+                self.band_counts[b] += [1, det, px, hit]
         return c
 
     def result(self) -> dict:

@@ -90,12 +90,12 @@ def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = No
     full_labels : also keep each frame's full-resolution 3-class label (``labels``), for
         a validation split scored at the operating point (about 0.9 MB a frame).
     """
-    from ..data import Sequence, load_sequence
+    from ..data import as_sequences
     from ..pipeline import Pipeline
 
     if input not in INPUTS:
         raise ValueError(f"--input: expected one of {', '.join(INPUTS)}, got {input!r}")
-    seqs = [s if isinstance(s, Sequence) else load_sequence(s) for s in sequences]
+    seqs = as_sequences(sequences)
     if not seqs:
         raise ValueError("build_set: the split has no sequences")
     if temporal not in PROPAGATORS:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import MethodParams, TrainParams
-from .inputs import SegmentationSet, build_set
+from .inputs import INPUTS, SegmentationSet, build_set
 
 __all__ = ["EXTRINSICS", "run_config", "inputs_of", "rebuild_inputs", "reference_checkpoint",
            "calibration_frames", "checkpoint_threads", "operating_point"]
@@ -165,8 +165,8 @@ def reference_checkpoint(config: str = "rgb+cm+tp"):
     """
     from ..data.paths import REPO_ROOT
 
-    if config not in ("rgb", "rgb+cm", "rgb+cm+tp"):
-        raise ValueError(f"config: expected 'rgb', 'rgb+cm' or 'rgb+cm+tp', got {config!r}")
+    if config not in INPUTS:  # one reference checkpoint per input kind
+        raise ValueError(f"config: expected one of {INPUTS}, got {config!r}")
     path = REPO_ROOT / "results" / "checkpoints" / f"{config}.pt"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no reference checkpoint (they live in the "

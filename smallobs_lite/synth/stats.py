@@ -10,7 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..data.truth import DISTANCE_BANDS, instance_image, obstacles, point_labels, truth_path
+from ..data.truth import (
+    DISTANCE_BANDS,
+    bands_of,
+    instance_image,
+    obstacles,
+    point_labels,
+    truth_path,
+)
 from ..files import load_npy
 from ..geometry import pose_from_odometry
 
@@ -57,8 +64,8 @@ def obstacle_visibility(seq_dir, min_pixels: int = 1) -> list[dict]:
 def summarise_visibility(rows: list[dict], bands=DISTANCE_BANDS) -> list[dict]:
     """Per distance band: visible instance-frames and the fraction hit by >= 1 point."""
     out = []
-    for lo, hi in bands:
-        sel = [r for r in rows if lo <= r["distance"] < hi]
+    for b, (lo, hi) in enumerate(bands):
+        sel = [r for r in rows if b in bands_of(r["distance"], bands)]
         hit = sum(1 for r in sel if r["lidar_points"] > 0)
         out.append({"band": f"{lo}-{hi} m", "visible": len(sel), "hit": hit,
                     "fraction_hit": hit / len(sel) if sel else float("nan"),
