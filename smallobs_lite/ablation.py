@@ -364,10 +364,9 @@ def _detector(name: str | None, cache: dict, settings: AblationSettings):
     if name in (None, "geometric"):
         return None
     if name == "ransac":
-        from .lidar.baselines import ransac_obstacles
+        from .lidar.baselines import RansacDetector
 
-        lp = settings.method.lidar
-        return lambda points: ransac_obstacles(points, lp)
+        return RansacDetector(settings.method.lidar)
     if name == "conv1d":
         if "conv1d" not in cache:
             from .lidar.baselines import train_conv1d

@@ -229,9 +229,8 @@ def test_geometric_detector_on_sample_test_split():
     from smallobs_lite.evaluation.lidar import evaluate_lidar
 
     res = evaluate_lidar(load_split(samples_root(), "test")[:1], {
-        "geometric": lambda p, f, s: sol.run_frame(p).obstacle_mask,
-        "oracle": lambda p, f, s: sol.run_frame(p, s.calibration, ORACLE,
-                                                label=f.label).obstacle_mask,
+        "geometric": sol.MethodParams(),
+        "oracle": ORACLE,
     })
     assert res["geometric"]["precision"] > 0.5 and res["geometric"]["tp"] > 10
     assert res["oracle"]["precision"] >= res["geometric"]["precision"] - 1e-9

@@ -37,7 +37,7 @@ def test_conv1d_trains_and_detects():
     probs = det.probabilities(scans[0])
     assert probs.shape == (len(scans[0]),) and 0 <= probs.min() and probs.max() <= 1
     res = evaluate_lidar(load_split(samples_root(), "test")[:1],
-                         {"conv1d": lambda p, f, s: det(p)})
+                         {"conv1d": det})
     assert res["conv1d"]["tp"] > 0  # finds some obstacle returns on unseen scenes
     table = format_lidar_table(res)
     assert "conv1d" in table and "0-10 m" in table

@@ -195,3 +195,23 @@ def test_mask_segments_are_the_runs_of_the_mask_on_each_ring():
     assert len(mask_segments(pts, np.zeros(len(pts), bool), rs=rs)) == 0
     with pytest.raises(ValueError, match="mask: expected a bool mask"):
         mask_segments(pts, np.zeros(3, bool))
+
+
+def test_a_run_records_the_detector_its_maps_were_built_with():
+    """Checkpoints record the detector truthfully (they always said "geometric"); one that
+    is not the geometric detector cannot be rebuilt from the checkpoint, and says so."""
+    from smallobs_lite.lidar.baselines import RansacDetector
+    from smallobs_lite.params import TrainParams
+    from smallobs_lite.segmenter.inputs import build_set
+    from smallobs_lite.segmenter.runs import inputs_of, run_config
+
+    small = sample_sequence("test", 0)
+    geo = build_set([small], "rgb+cm")
+    ran = build_set([small], "rgb+cm", detector=RansacDetector())
+    mine = build_set([small], "rgb+cm", detector=lambda p: np.zeros(len(p), bool))
+    assert (geo.detector, ran.detector, mine.detector) == ("geometric", "ransac", "custom")
+    assert build_set([small], "rgb", detector=RansacDetector()).detector == "geometric"
+    assert run_config(ran, TrainParams())["detector"] == "ransac"
+    with pytest.raises(ValueError, match="detector 'ransac': only the geometric"):
+        inputs_of(run_config(ran, TrainParams()))
+    assert inputs_of(run_config(geo, TrainParams()))["input"] == "rgb+cm"

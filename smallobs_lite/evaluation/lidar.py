@@ -8,6 +8,7 @@ Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -15,21 +16,42 @@ import numpy as np
 from ..data import as_sequences
 from ..data.truth import DISTANCE_BANDS, bands_of, frame_truth
 from ..geometry import project
-from ..params import LidarParams
+from ..lidar.road import ROAD_METHODS
+from ..params import LidarParams, MethodParams
+from ..pipeline import run_frame
 
 __all__ = ["evaluate_lidar", "format_lidar_table"]
 
 
-def evaluate_lidar(sequences, detectors: dict[str, Callable], bands=DISTANCE_BANDS,
+def _obstacle_mask(detector, frame, seq) -> np.ndarray:
+    if isinstance(detector, MethodParams):
+        oracle = ROAD_METHODS[detector.lidar.road].needs_label
+        with warnings.catch_warnings():  # the scores say how it did, frame by frame
+            warnings.simplefilter("ignore")
+            return run_frame(frame, seq.calibration if oracle else None, detector,
+                             label=frame.label if oracle else None).obstacle_mask
+    if not callable(detector):
+        raise TypeError(f"detectors: expected a MethodParams or a callable points -> mask, "
+                        f"got {type(detector).__name__}")
+    return detector(frame.points)
+
+
+def evaluate_lidar(sequences, detectors: dict[str, MethodParams | Callable], bands=DISTANCE_BANDS,
                    max_range: float = LidarParams.max_range) -> dict[str, dict]:
     """Point precision/recall and obstacle-instance hit rate by distance band.
 
     Parameters
     ----------
     sequences : iterable of Sequence or sequence folders (synthetic, with ground truth).
-    detectors : name -> callable(points (N, 5), frame, sequence) returning an (N,) bool
-        obstacle mask. The frame is passed for detectors that need the image; a detector
-        must not read the frame's label (only the ``labels`` oracle does, by name).
+    detectors : name -> a detector, either
+        * a :class:`~smallobs_lite.params.MethodParams`: the geometric detector with those
+          parameters (:func:`~smallobs_lite.pipeline.run_frame`); a road method that needs
+          the label (the ``labels`` oracle) is given the frame's, and nothing else is;
+        * a callable ``points (N, 5) -> (N,) bool`` obstacle mask: the contract
+          ``run_frame(detector=)`` and the :class:`~smallobs_lite.pipeline.Pipeline` take
+          (:class:`~smallobs_lite.lidar.baselines.RansacDetector`, a trained
+          :class:`~smallobs_lite.lidar.baselines.Conv1DDetector`). It sees the points
+          only, so it cannot read the label.
     bands : distance bands [m] for the instance hit rate.
 
     Returns
@@ -53,7 +75,7 @@ def evaluate_lidar(sequences, detectors: dict[str, Callable], bands=DISTANCE_BAN
             gt = lab[:, 0] >= 2
             inst = lab[:, 1].astype(np.int64)
             for name, det in detectors.items():
-                pred = np.asarray(det(pts, frame, seq), dtype=bool)
+                pred = np.asarray(_obstacle_mask(det, frame, seq), dtype=bool)
                 if pred.shape != (len(pts),):
                     raise ValueError(f"detector {name!r} returned shape {pred.shape}, "
                                      f"expected ({len(pts)},)")

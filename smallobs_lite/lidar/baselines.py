@@ -10,6 +10,7 @@ Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from .road import fit_plane_ransac, ground_plane, road_mask
 
 __all__ = [
     "ransac_obstacles",
+    "RansacDetector",
     "RANGE_IMAGE_COLUMNS",
     "range_image",
     "RingConv1D",
@@ -70,6 +72,20 @@ def ransac_obstacles(points, params: LidarParams | None = None, *,
     idx = np.nonzero(cand)[0]
     out[idx] = ~inl & (h > min_height) & (h <= max_height)
     return out
+
+
+@dataclass(frozen=True)
+class RansacDetector:
+    """:func:`ransac_obstacles` with fixed parameters, as a detector: ``points -> (N,)
+    bool``, the contract :func:`~smallobs_lite.pipeline.run_frame`, the
+    :class:`~smallobs_lite.pipeline.Pipeline` and :func:`~smallobs_lite.evaluation.lidar.
+    evaluate_lidar` take; ``name`` is what a run's configuration records."""
+
+    params: LidarParams | None = None
+    name: ClassVar[str] = "ransac"
+
+    def __call__(self, points) -> np.ndarray:
+        return ransac_obstacles(points, self.params)
 
 
 # ------------------------------------------------------------------------- Conv-1D
@@ -152,7 +168,10 @@ class RingConv1D:
 
 @dataclass
 class Conv1DDetector:
-    """A trained Conv-1D point classifier; call it on a scan to get the obstacle mask."""
+    """A trained Conv-1D point classifier; call it on a scan to get the obstacle mask (a
+    detector, as :class:`RansacDetector`)."""
+
+    name: ClassVar[str] = "conv1d"
 
     model: object
     #: Probability from which a point is an obstacle (``train_conv1d`` chooses it on its

@@ -36,6 +36,8 @@ class SegmentationSet:
     frames : list of (sequence name, frame number).
     input : the configuration (one of :data:`INPUTS`).
     params : the :class:`~smallobs_lite.params.MethodParams` that built the maps.
+    detector : the LiDAR detector of the maps: "geometric" (the paper's), or the ``name``
+        of the detector given to :func:`build_set` ("custom" when it has none).
     """
 
     x: np.ndarray
@@ -43,6 +45,7 @@ class SegmentationSet:
     frames: list
     input: str
     params: MethodParams | None = None  # what built the maps (None for rgb)
+    detector: str = "geometric"
     #: (H, W) uint8 3-class labels at full resolution, one per frame (``build_set(...,
     #: full_labels=True)``): the validation split is scored at the operating point as
     #: the test split is, against these.
@@ -125,7 +128,9 @@ def build_set(sequences, input: str = "rgb+cm", params: MethodParams | None = No
     if not xs:
         raise ValueError("build_set: no labelled frame in the given sequences")
     return SegmentationSet(x=np.stack(xs), y=np.stack(ys), frames=frames, input=input,
-                           params=prm if kind else None, labels=full if full_labels else None)
+                           params=prm if kind else None, labels=full if full_labels else None,
+                           detector="geometric" if detector is None or not kind else
+                           str(getattr(detector, "name", "custom")))
 
 
 def frame_input(frame, calib, input: str = "rgb+cm", params: MethodParams | None = None, *,

@@ -44,7 +44,7 @@ def run_config(train: SegmentationSet, params: TrainParams, history: dict | None
         raise ValueError("run_config: pass refined= (sequence -> T_cam_lidar) exactly when "
                          "extrinsics='refined'")
     cfg = {"input": train.input, "extrinsics": extrinsics, "temporal": temporal,
-           "detector": "geometric",
+           "detector": train.detector,
            "method": None if train.params is None else train.params.to_dict(),
            "train": params.to_dict(), **extra}
     if refined is not None:

@@ -17,7 +17,6 @@ import argparse
 from smallobs_lite.data import load_split
 from smallobs_lite.evaluation.lidar import evaluate_lidar, format_lidar_table
 from smallobs_lite.params import LidarParams, MethodParams
-from smallobs_lite.pipeline import run_frame
 from smallobs_lite.synth.course import course_data
 
 # Each row states every field it sets: the package's default road start is "widest", so
@@ -35,14 +34,9 @@ def main() -> int:
     ap.add_argument("--split", default="train", choices=("train", "val", "test"))
     args = ap.parse_args()
     seqs = load_split(course_data(progress=False), args.split)
-    def geometric(lp):
-        prm = MethodParams(lidar=lp)
-        return lambda p, f, s: run_frame(p, params=prm).obstacle_mask
-
-    det = {name: geometric(LidarParams().replace(**kw)) for name, kw in VARIANTS.items()}
-    oracle = MethodParams(lidar=LidarParams(road="labels"))
-    det["paper rule, ORACLE road"] = lambda p, f, s: run_frame(
-        p, s.calibration, oracle, label=f.label).obstacle_mask
+    det = {name: MethodParams(lidar=LidarParams().replace(**kw))
+           for name, kw in VARIANTS.items()}
+    det["paper rule, ORACLE road"] = MethodParams(lidar=LidarParams(road="labels"))
     print(format_lidar_table(evaluate_lidar(seqs, det)))
     return 0
 
