@@ -28,6 +28,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 1 if report.problems else 0
 
 
+def _add_check(sub) -> None:
+    sp = sub.add_parser("check", help="check the environment (versions, Open3D, torch device)")
+    sp.set_defaults(func=_cmd_check)
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     from .data import load_sequence
 
@@ -50,6 +55,13 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_info(sub) -> None:
+    sp = sub.add_parser("info", help="summarise a sequence folder (frames, camera, rings)")
+    sp.add_argument("sequence", help="a sequence folder in the Small Obstacle Dataset layout")
+    sp.add_argument("--frame", type=int, default=None, help="frame number to summarise")
+    sp.set_defaults(func=_cmd_info)
+
+
 def _cmd_synth(args: argparse.Namespace) -> int:
     from .synth import generate
 
@@ -60,12 +72,38 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_synth(sub) -> None:
+    from .synth.generate import PRESETS
+
+    sp = sub.add_parser("synth", help="generate synthetic VLP-16 + camera sequences")
+    sp.add_argument("--out", required=True, help="output folder (gets train/ val/ test/)")
+    sp.add_argument("--preset", default="samples", help=f"one of: {', '.join(PRESETS)} "
+                    "(default: samples)")
+    sp.add_argument("--seed", type=int, default=0, help="random seed (default 0); the same "
+                    "seed gives byte-identical files on one machine, the same data "
+                    "(compare-data) on any")
+    sp.add_argument("--frames", type=int, default=None, help="frames per sequence "
+                    "(default: the preset's)")
+    sp.add_argument("--overwrite", action="store_true", help="replace existing sequences")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=_cmd_synth)
+
+
 def _cmd_compare_data(args: argparse.Namespace) -> int:
     from .synth.compare import compare_data
 
     cmp = compare_data(args.reference, args.other)
     print(cmp.summary())
     return 1 if cmp.violations else 0
+
+
+def _add_compare_data(sub) -> None:
+    sp = sub.add_parser("compare-data", help="do two generated data folders hold the same "
+                        "data? (labels and scans identical, images and poses within the "
+                        "cross-CPU bounds); exit 1 if not")
+    sp.add_argument("reference", help="e.g. data_samples")
+    sp.add_argument("other", help="e.g. a folder made by synth --preset samples")
+    sp.set_defaults(func=_cmd_compare_data)
 
 
 def _parse_frames(text: str | None, seq) -> list[int] | None:
@@ -114,6 +152,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         make_samples,
         pool_samples,
         refine_extrinsics,
+        refusal_of,
         same_rig,
     )
 
@@ -190,7 +229,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"note       {f}")
     print("params     " + json.dumps({"refine": refine.to_dict(),
                                       "lidar": method.lidar.to_dict()}))
-    refusal = _refusal(res, refine)
+    refusal = refusal_of(res, refine)
     if refusal:
         print(f"refused    {refusal}; nothing written", file=sys.stderr)
         return 1
@@ -206,20 +245,34 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _refusal(res, refine: RefineParams) -> str | None:
-    """Why a refinement result must not be returned (None: it may)."""
-    if not np.isfinite(res.final_loss) or res.final_loss > res.initial_loss + 1e-9:
-        return (f"the refined loss {res.final_loss:.4f} px is higher than the start's "
-                f"{res.initial_loss:.4f} px")
-    if refine.weak_max is not None and res.weak_steps.size and \
-            np.abs(res.weak_steps).max() > refine.weak_max + 1e-6:
-        return (f"it moves {np.abs(res.weak_steps).max():.2f} steps along a weak direction, "
-                f"more than weak_max = {refine.weak_max:g} allows")
-    moved = abs(float(res.T[2, 3] - res.T_init[2, 3]))
-    if res.tz_bound_m is not None and moved > res.tz_bound_m + 1e-9:
-        return (f"it moves t_z by {100 * moved:.2f} cm, more than the "
-                f"{100 * res.tz_bound_m:.2f} cm that tz_sigmas = {refine.tz_sigmas:g} allows")
-    return None
+def _add_calibrate(sub) -> None:
+    from .params import LOSSES
+
+    sp = sub.add_parser("calibrate", help="refine T_cam_lidar by the Hausdorff projection loss")
+    sp.add_argument("sequence", nargs="+", help="a labelled sequence folder; several, or a "
+                    "split folder of them (one rig), are pooled into one refinement")
+    sp.add_argument("--frames", default=None, help="START:STOP or a comma list of frames "
+                    "(one sequence)")
+    sp.add_argument("--frames-per-sequence", type=int, default=None, help="pooled: labelled "
+                    "frames taken from each sequence, evenly spaced (default: all)")
+    sp.add_argument("--edge", type=float, default=None, help="weight of the road-edge term "
+                    f"(default {RefineParams().edge:g}; 0: the paper's loss alone)")
+    sp.add_argument("--weak-max", default=None, help="at most this many 0.1 deg / 2 cm steps "
+                    "along each weak direction, or 'none' (default "
+                    f"{RefineParams().weak_max})")
+    sp.add_argument("--prior", type=float, default=None, help="weight of the pull towards "
+                    f"the start along weak directions (default {RefineParams().prior:g})")
+    sp.add_argument("--out", default=None, help="write the refined calib.json here")
+    sp.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    sp.add_argument("--loss", default=None, choices=list(LOSSES),
+                    help=f"per-sample reduction (default {RefineParams().loss})")
+    sp.add_argument("--select", default="detector", choices=["detector", "truth"],
+                    help="points from the breakpoint detector (default) or, synthetic only, "
+                    "the per-point labels (an upper bound)")
+    sp.add_argument("--init", default="coarse", choices=["coarse", "current"],
+                    help="start from T_cam_lidar_coarse (default) or T_cam_lidar")
+    _method_flags(sp)
+    sp.set_defaults(func=_cmd_calibrate)
 
 
 def _number(text: str, flag: str) -> float:
@@ -344,6 +397,33 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_train(sub) -> None:
+    tp = TrainParams()
+    sp = sub.add_parser("train", help="train the compact segmenter (model selection on val)")
+    sp.add_argument("--input", default="rgb+cm+tp", choices=list(INPUTS))
+    sp.add_argument("--data", default="course", help="dataset root with train/ val/, or "
+                    "'course' (generated on first use) or 'samples'")
+    sp.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
+    sp.add_argument("--extrinsics", default="calib", choices=["calib", "coarse"],
+                    help="extrinsics of the maps: each sequence's calib.json T_cam_lidar "
+                    "(default) or its T_cam_lidar_coarse")
+    sp.add_argument("--temporal", default="aggregation", choices=sorted(PROPAGATORS),
+                    help="temporal propagation of rgb+cm+tp (default: the paper's "
+                    "template aggregation)")
+    _train_flags(sp)
+    sp.add_argument("--batch", type=int, default=None, help=f"default {tp.batch}")
+    sp.add_argument("--crop", default=None, help="training crops HxW at the training "
+                    f"resolution, or 'none' for whole frames (default "
+                    f"{'x'.join(map(str, tp.crop))})")
+    sp.add_argument("--lr", type=float, default=None, help=f"default {tp.lr:g}")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--factor", type=int, default=None,
+                    help=f"downscaling (default {tp.factor}: 1280x720 -> 320x180)")
+    _method_flags(sp)
+    sp.add_argument("--overwrite", action="store_true")
+    sp.set_defaults(func=_cmd_train)
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
@@ -399,6 +479,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_evaluate(sub) -> None:
+    sp = sub.add_parser("evaluate", help="evaluate a trained run on a split (full resolution, "
+                        "inputs rebuilt with the parameters the run was trained with)")
+    sp.add_argument("run", help="run folder written by 'train'")
+    sp.add_argument("--split", default="test", choices=list(SPLITS))
+    sp.add_argument("--data", default=None, help="dataset root (default: the training one)")
+    sp.add_argument("--save-predictions", default=None,
+                    help="write one PNG (0/1/2) per frame here, named like the labels")
+    sp.set_defaults(func=_cmd_evaluate)
+
+
 def _cmd_student_copy(args: argparse.Namespace) -> int:
     from .course.exercises import student_copy
 
@@ -408,6 +499,15 @@ def _cmd_student_copy(args: argparse.Namespace) -> int:
         print(f"{name:<44} {len(ex)} exercise(s) stubbed" + (f": {', '.join(ex)}" if ex else ""))
     print(f"wrote {len(report)} notebooks ({n} exercises) to {args.out_dir}")
     return 0
+
+
+def _add_student_copy(sub) -> None:
+    sp = sub.add_parser("student-copy", help="write the student version of the notebooks "
+                        "(solution cells replaced by stubs)")
+    sp.add_argument("out_dir", help="folder to create (refused if it exists)")
+    sp.add_argument("--notebooks", default=None, help="source folder (default: the course's)")
+    sp.add_argument("--overwrite", action="store_true")
+    sp.set_defaults(func=_cmd_student_copy)
 
 
 def ablate_settings_of(args: argparse.Namespace):
@@ -463,6 +563,41 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
         wrote.append(_froc_png(rec, args.out))
     print(f"wrote {', '.join(f'{args.out}/{w}' for w in wrote)}")
     return 0
+
+
+def _add_ablate(sub) -> None:
+    tp = TrainParams()
+    from .ablation import AblationSettings
+
+    ab = AblationSettings()
+    sp = sub.add_parser("ablate", help="the analogues of the paper's Tables 1, 4, 5 and 6 "
+                        "(train and score each input configuration for several seeds)")
+    sp.add_argument("--seeds", type=int, default=ab.seeds)
+    sp.add_argument("--table1-seeds", type=int, default=None, help="more seeds for Table 1's "
+                    "rows (default: --seeds)")
+    sp.add_argument("--data", default="course", help="dataset root with train/ val/ test/, "
+                    "or 'course' (generated on first use) or 'samples'")
+    sp.add_argument("--out", default="results", help="folder for ablation.json and ablation.md")
+    _train_flags(sp, ab.train.iters)
+    sp.add_argument("--configs", default=None, help="comma-separated subset of the "
+                    "configurations (default: all)")
+    sp.add_argument("--max-frames", type=int, default=None,
+                    help="use only the first frames of each sequence (reduced runs)")
+    sp.add_argument("--base-iters", type=int, default=None, help="steps of each seed's RGB "
+                    f"base network (default {ab.base.iters})")
+    sp.add_argument("--from-scratch", action="store_true", help="train every row from "
+                    f"scratch with the package's recipe ({tp.iters} steps unless --iters) "
+                    "instead of fine-tuning the seed's RGB network")
+    sp.add_argument("--calibration", default=ab.calibration,
+                    choices=["pooled", "per-sequence"], help="refine the rig's extrinsics "
+                    "once on the training split (pooled, default: the paper's protocol) or "
+                    "each sequence on its own first frames")
+    sp.add_argument("--calib-frames", type=int, default=ab.calib_frames,
+                    help="labelled frames per training sequence (pooled) or per sequence "
+                    "that refine the extrinsics (per-sequence: never scored in the test "
+                    "split)")
+    _method_flags(sp)
+    sp.set_defaults(func=_cmd_ablate)
 
 
 def _load_recording(args: argparse.Namespace):
@@ -551,6 +686,14 @@ def _cmd_course_data(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_course_data(sub) -> None:
+    sp = sub.add_parser("course-data", help="generate the course data set once (chapters "
+                        "06-08; a few minutes with a progress bar), or say where it is")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=_cmd_course_data)
+
+
 def _cmd_world_stats(args: argparse.Namespace) -> int:
     import json
 
@@ -562,6 +705,14 @@ def _cmd_world_stats(args: argparse.Namespace) -> int:
                          "under train/, val/ or test/")
     print(json.dumps(stats, indent=1) if args.json else format_world_statistics(stats))
     return 0
+
+
+def _add_world_stats(sub) -> None:
+    sp = sub.add_parser("world-stats", help="what a synthetic data set holds: obstacles per "
+                        "split, LiDAR hit rate by distance band, obstacle/road contrast")
+    sp.add_argument("--data", default="course", help="dataset root, 'course' or 'samples'")
+    sp.add_argument("--json", action="store_true", help="print JSON")
+    sp.set_defaults(func=_cmd_world_stats)
 
 
 def _cmd_frame(args: argparse.Namespace) -> int:
@@ -611,186 +762,8 @@ def _cmd_frame(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_params(args: argparse.Namespace) -> int:
-    import json
-
-    from .params import BaselineParams, describe
-
-    objs = {"method": MethodParams(), "refine": RefineParams(), "train": TrainParams(),
-            "baselines": BaselineParams()}
-    if args.json:
-        print(json.dumps({k: v.to_dict() for k, v in objs.items()}, indent=1))
-        return 0
-    print(f"{'parameter':<28} {'default':<16} {'unit':<10} {'paper':<16} meaning")
-    for v in objs.values():
-        print(describe(v))
-    return 0
-
-
-def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import run_bench
-
-    return run_bench(args.what, frames=args.frames, repeats=args.repeats)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m smallobs_lite",
-        description="smallobs_lite: LiDAR guided small obstacle segmentation, the course "
-        "package. Run a subcommand with --help for its options.",
-    )
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    sp = sub.add_parser("check", help="check the environment (versions, Open3D, torch device)")
-    sp.set_defaults(func=_cmd_check)
-    sp = sub.add_parser("info", help="summarise a sequence folder (frames, camera, rings)")
-    sp.add_argument("sequence", help="a sequence folder in the Small Obstacle Dataset layout")
-    sp.add_argument("--frame", type=int, default=None, help="frame number to summarise")
-    sp.set_defaults(func=_cmd_info)
-
-    from .ablation import AblationSettings
-    from .params import LOSSES
-    from .synth.generate import PRESETS
-
-    sp = sub.add_parser("synth", help="generate synthetic VLP-16 + camera sequences")
-    sp.add_argument("--out", required=True, help="output folder (gets train/ val/ test/)")
-    sp.add_argument("--preset", default="samples", help=f"one of: {', '.join(PRESETS)} "
-                    "(default: samples)")
-    sp.add_argument("--seed", type=int, default=0, help="random seed (default 0); the same "
-                    "seed gives byte-identical files on one machine, the same data "
-                    "(compare-data) on any")
-    sp.add_argument("--frames", type=int, default=None, help="frames per sequence "
-                    "(default: the preset's)")
-    sp.add_argument("--overwrite", action="store_true", help="replace existing sequences")
-    sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    sp.set_defaults(func=_cmd_synth)
-
-    sp = sub.add_parser("compare-data", help="do two generated data folders hold the same "
-                        "data? (labels and scans identical, images and poses within the "
-                        "cross-CPU bounds); exit 1 if not")
-    sp.add_argument("reference", help="e.g. data_samples")
-    sp.add_argument("other", help="e.g. a folder made by synth --preset samples")
-    sp.set_defaults(func=_cmd_compare_data)
-
-    tp, ab = TrainParams(), AblationSettings()
-
-    def method_flags(sp) -> None:
-        sp.add_argument("--params", default=None, metavar="FILE.json",
-                        help="parameters to start from: {\"method\": {...}, \"train\": "
-                        "{...}} as `python -m smallobs_lite params --json` prints them")
-        sp.add_argument("--sigma", type=float, default=None, help="confidence-map sigma "
-                        f"[px] (default {MethodParams().confidence.sigma:g})")
-        sp.add_argument("--d-th", type=float, default=None, help="breakpoint threshold [m] "
-                        f"(default {MethodParams().lidar.d_th:g})")
-
-    def train_flags(sp, iters: int = tp.iters) -> None:
-        sp.add_argument("--iters", type=int, default=None, help=f"default {iters}")
-        sp.add_argument("--eval-every", type=int, default=None,
-                        help=f"validation interval (default {tp.eval_every})")
-        sp.add_argument("--threads", type=int, default=None,
-                        help=f"torch CPU threads (default {tp.threads}: the cores this "
-                        "process may use). The same seed and the same count give the same "
-                        "network; another count, another, equally valid, one (the committed "
-                        "record: --threads 2)")
-
-    sp = sub.add_parser("course-data", help="generate the course data set once (chapters "
-                        "06-08; a few minutes with a progress bar), or say where it is")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    sp.set_defaults(func=_cmd_course_data)
-
-    sp = sub.add_parser("world-stats", help="what a synthetic data set holds: obstacles per "
-                        "split, LiDAR hit rate by distance band, obstacle/road contrast")
-    sp.add_argument("--data", default="course", help="dataset root, 'course' or 'samples'")
-    sp.add_argument("--json", action="store_true", help="print JSON")
-    sp.set_defaults(func=_cmd_world_stats)
-
-    sp = sub.add_parser("calibrate", help="refine T_cam_lidar by the Hausdorff projection loss")
-    sp.add_argument("sequence", nargs="+", help="a labelled sequence folder; several, or a "
-                    "split folder of them (one rig), are pooled into one refinement")
-    sp.add_argument("--frames", default=None, help="START:STOP or a comma list of frames "
-                    "(one sequence)")
-    sp.add_argument("--frames-per-sequence", type=int, default=None, help="pooled: labelled "
-                    "frames taken from each sequence, evenly spaced (default: all)")
-    sp.add_argument("--edge", type=float, default=None, help="weight of the road-edge term "
-                    f"(default {RefineParams().edge:g}; 0: the paper's loss alone)")
-    sp.add_argument("--weak-max", default=None, help="at most this many 0.1 deg / 2 cm steps "
-                    "along each weak direction, or 'none' (default "
-                    f"{RefineParams().weak_max})")
-    sp.add_argument("--prior", type=float, default=None, help="weight of the pull towards "
-                    f"the start along weak directions (default {RefineParams().prior:g})")
-    sp.add_argument("--out", default=None, help="write the refined calib.json here")
-    sp.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
-    sp.add_argument("--loss", default=None, choices=list(LOSSES),
-                    help=f"per-sample reduction (default {RefineParams().loss})")
-    sp.add_argument("--select", default="detector", choices=["detector", "truth"],
-                    help="points from the breakpoint detector (default) or, synthetic only, "
-                    "the per-point labels (an upper bound)")
-    sp.add_argument("--init", default="coarse", choices=["coarse", "current"],
-                    help="start from T_cam_lidar_coarse (default) or T_cam_lidar")
-    method_flags(sp)
-    sp.set_defaults(func=_cmd_calibrate)
-
-    sp = sub.add_parser("train", help="train the compact segmenter (model selection on val)")
-    sp.add_argument("--input", default="rgb+cm+tp", choices=list(INPUTS))
-    sp.add_argument("--data", default="course", help="dataset root with train/ val/, or "
-                    "'course' (generated on first use) or 'samples'")
-    sp.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
-    sp.add_argument("--extrinsics", default="calib", choices=["calib", "coarse"],
-                    help="extrinsics of the maps: each sequence's calib.json T_cam_lidar "
-                    "(default) or its T_cam_lidar_coarse")
-    sp.add_argument("--temporal", default="aggregation", choices=list(PROPAGATORS),
-                    help="temporal propagation of rgb+cm+tp (default: the paper's "
-                    "template aggregation)")
-    train_flags(sp)
-    sp.add_argument("--batch", type=int, default=None, help=f"default {tp.batch}")
-    sp.add_argument("--crop", default=None, help="training crops HxW at the training "
-                    f"resolution, or 'none' for whole frames (default "
-                    f"{'x'.join(map(str, tp.crop))})")
-    sp.add_argument("--lr", type=float, default=None, help=f"default {tp.lr:g}")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--factor", type=int, default=None,
-                    help=f"downscaling (default {tp.factor}: 1280x720 -> 320x180)")
-    method_flags(sp)
-    sp.add_argument("--overwrite", action="store_true")
-    sp.set_defaults(func=_cmd_train)
-
-    sp = sub.add_parser("evaluate", help="evaluate a trained run on a split (full resolution, "
-                        "inputs rebuilt with the parameters the run was trained with)")
-    sp.add_argument("run", help="run folder written by 'train'")
-    sp.add_argument("--split", default="test", choices=list(SPLITS))
-    sp.add_argument("--data", default=None, help="dataset root (default: the training one)")
-    sp.add_argument("--save-predictions", default=None,
-                    help="write one PNG (0/1/2) per frame here, named like the labels")
-    sp.set_defaults(func=_cmd_evaluate)
-
-    sp = sub.add_parser("ablate", help="the analogues of the paper's Tables 1, 4, 5 and 6 "
-                        "(train and score each input configuration for several seeds)")
-    sp.add_argument("--seeds", type=int, default=ab.seeds)
-    sp.add_argument("--table1-seeds", type=int, default=None, help="more seeds for Table 1's "
-                    "rows (default: --seeds)")
-    sp.add_argument("--data", default="course", help="dataset root with train/ val/ test/, "
-                    "or 'course' (generated on first use) or 'samples'")
-    sp.add_argument("--out", default="results", help="folder for ablation.json and ablation.md")
-    train_flags(sp, ab.train.iters)
-    sp.add_argument("--configs", default=None, help="comma-separated subset of the "
-                    "configurations (default: all)")
-    sp.add_argument("--max-frames", type=int, default=None,
-                    help="use only the first frames of each sequence (reduced runs)")
-    sp.add_argument("--base-iters", type=int, default=None, help="steps of each seed's RGB "
-                    f"base network (default {ab.base.iters})")
-    sp.add_argument("--from-scratch", action="store_true", help="train every row from "
-                    f"scratch with the package's recipe ({tp.iters} steps unless --iters) "
-                    "instead of fine-tuning the seed's RGB network")
-    sp.add_argument("--calibration", default=ab.calibration,
-                    choices=["pooled", "per-sequence"], help="refine the rig's extrinsics "
-                    "once on the training split (pooled, default: the paper's protocol) or "
-                    "each sequence on its own first frames")
-    sp.add_argument("--calib-frames", type=int, default=ab.calib_frames,
-                    help="labelled frames per training sequence (pooled) or per sequence "
-                    "that refine the extrinsics (per-sequence: never scored in the test "
-                    "split)")
-    method_flags(sp)
-    sp.set_defaults(func=_cmd_ablate)
+def _add_frame(sub) -> None:
+    from .lidar.sensors import SENSOR_CHOICES
 
     sp = sub.add_parser("frame", help="run the method on one recording (PCD, KITTI, a "
                         "sequence frame) and write overlay, map and diagnostics")
@@ -811,36 +784,92 @@ def build_parser() -> argparse.ArgumentParser:
                     "or from the elevation table")
     sp.add_argument("--checkpoint", default=None, help="a model.pt from train: also the "
                     "segmentation, with the input kind it was trained on")
-    from .lidar.sensors import SENSOR_CHOICES
-
     sp.add_argument("--sensor", default="auto", choices=SENSOR_CHOICES,
                     help="sensor profile (default auto: from the data's ring count, 16 a "
                     "VLP-16, 64 an HDL-64E, else generic); hdl64-as-vlp16 keeps the rings "
                     "nearest a VLP-16's; a named sensor's table recovers rings from "
                     "elevation unless --elevations says otherwise")
     sp.add_argument("--overwrite", action="store_true")
-    method_flags(sp)
+    _method_flags(sp)
     sp.set_defaults(func=_cmd_frame)
 
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    import json
+
+    from .params import BaselineParams, describe
+
+    objs = {"method": MethodParams(), "refine": RefineParams(), "train": TrainParams(),
+            "baselines": BaselineParams()}
+    if args.json:
+        print(json.dumps({k: v.to_dict() for k, v in objs.items()}, indent=1))
+        return 0
+    print(f"{'parameter':<28} {'default':<16} {'unit':<10} {'paper':<16} meaning")
+    for v in objs.values():
+        print(describe(v))
+    return 0
+
+
+def _add_params(sub) -> None:
     sp = sub.add_parser("params", help="every parameter of the method: default, unit, paper "
                         "section, meaning")
     sp.add_argument("--json", action="store_true", help="print the defaults as JSON (a "
                     "starting point for --params FILE.json)")
     sp.set_defaults(func=_cmd_params)
 
-    sp = sub.add_parser("student-copy", help="write the student version of the notebooks "
-                        "(solution cells replaced by stubs)")
-    sp.add_argument("out_dir", help="folder to create (refused if it exists)")
-    sp.add_argument("--notebooks", default=None, help="source folder (default: the course's)")
-    sp.add_argument("--overwrite", action="store_true")
-    sp.set_defaults(func=_cmd_student_copy)
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    return run_bench(args.what, frames=args.frames, repeats=args.repeats)
+
+
+def _add_bench(sub) -> None:
     sp = sub.add_parser("bench", help="benchmarks: medians and splits on this machine")
     sp.add_argument("what", choices=["synth", "lidar", "temporal", "widgets", "segmenter"],
                     help="what to benchmark")
     sp.add_argument("--frames", type=int, default=20, help="frames per repeat (default 20)")
     sp.add_argument("--repeats", type=int, default=3, help="repeats (default 3)")
     sp.set_defaults(func=_cmd_bench)
+
+
+def _method_flags(sp) -> None:
+    """The flags every command that builds maps takes: --params, --sigma, --d-th."""
+    sp.add_argument("--params", default=None, metavar="FILE.json",
+                    help="parameters to start from: {\"method\": {...}, \"train\": "
+                    "{...}} as `python -m smallobs_lite params --json` prints them")
+    sp.add_argument("--sigma", type=float, default=None, help="confidence-map sigma "
+                    f"[px] (default {MethodParams().confidence.sigma:g})")
+    sp.add_argument("--d-th", type=float, default=None, help="breakpoint threshold [m] "
+                    f"(default {MethodParams().lidar.d_th:g})")
+
+
+def _train_flags(sp, iters: int = TrainParams.iters) -> None:
+    """The flags of the commands that train: --iters, --eval-every, --threads."""
+    tp = TrainParams()
+    sp.add_argument("--iters", type=int, default=None, help=f"default {iters}")
+    sp.add_argument("--eval-every", type=int, default=None,
+                    help=f"validation interval (default {tp.eval_every})")
+    sp.add_argument("--threads", type=int, default=None,
+                    help=f"torch CPU threads (default {tp.threads}: the cores this "
+                    "process may use). The same seed and the same count give the same "
+                    "network; another count, another, equally valid, one (the committed "
+                    "record: --threads 2)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m smallobs_lite",
+        description="smallobs_lite: LiDAR guided small obstacle segmentation, the course "
+        "package. Run a subcommand with --help for its options.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    # Each command's flags are written beside the command (_add_<cmd> after _cmd_<cmd>);
+    # this order is the order --help lists them in.
+    for add in (_add_check, _add_info, _add_synth, _add_compare_data, _add_course_data,
+                _add_world_stats, _add_calibrate, _add_train, _add_evaluate, _add_ablate,
+                _add_frame, _add_params, _add_student_copy, _add_bench):
+        add(sub)
     return p
 
 

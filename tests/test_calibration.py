@@ -299,3 +299,27 @@ def test_the_refinement_projects_with_the_lens_and_skew_of_geometry_project():
     plain = PackedSamples([s], W, H)  # the pinhole alone is far off on this lens
     u0, v0, _, _ = plain.project(torch.as_tensor(K_d), torch.as_tensor(T_TRUE))
     assert np.abs(np.column_stack([u0.numpy(), v0.numpy()])[ok] - ref.uv[ok]).max() > 5
+
+
+def test_the_refusal_policy_is_the_package_s():
+    """refusal_of (the calibrate command's policy, now in the package for notebooks and
+    scripts too) names each reason a result must not be used."""
+    from types import SimpleNamespace
+
+    from smallobs_lite.extrinsics.refine import refusal_of
+    from smallobs_lite.params import RefineParams
+
+    T0 = np.eye(4)
+    ok = SimpleNamespace(initial_loss=3.0, final_loss=2.0, weak_steps=np.array([1.0]),
+                         T=T0, T_init=T0, tz_bound_m=0.02)
+    p = RefineParams(weak_max=2.0)
+    assert refusal_of(ok, p) is None
+    worse = SimpleNamespace(**{**vars(ok), "final_loss": 3.5})
+    assert "higher than the start's 3.0000 px" in refusal_of(worse, p)
+    weak = SimpleNamespace(**{**vars(ok), "weak_steps": np.array([-2.5])})
+    assert "2.50 steps along a weak direction" in refusal_of(weak, p)
+    assert refusal_of(weak, RefineParams(weak_max=None)) is None
+    T = np.eye(4)
+    T[2, 3] = 0.03
+    moved = SimpleNamespace(**{**vars(ok), "T": T})
+    assert "moves t_z by 3.00 cm, more than the 2.00 cm" in refusal_of(moved, p)

@@ -48,7 +48,7 @@ __all__ = [
     "LOSSES", "CalibSample", "RefineResult", "make_samples", "edge_sample", "pool_samples",
     "same_rig", "extrinsic_error",
     "axis_errors", "perturb", "pack_samples", "hausdorff_loss", "Objective",
-    "refine_extrinsics",
+    "refine_extrinsics", "refusal_of",
 ]
 
 
@@ -506,6 +506,28 @@ class Objective:
             sm = (torch.logsumexp(s, 0) - np.log(s.numel())) / self.slack_beta
             total = total + self.slack * sm
         return total
+
+
+def refusal_of(res: RefineResult, refine: RefineParams) -> str | None:
+    """Why a refinement result must not be used (None: it may), in words: its loss is
+    above the start's, it moved further along a weak direction than ``weak_max`` allows,
+    or t_z further than its ``tz_sigmas`` bound. The ``calibrate`` command writes nothing
+    when this says why; call it on your own :func:`refine_extrinsics` results too.
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+    """
+    if not np.isfinite(res.final_loss) or res.final_loss > res.initial_loss + 1e-9:
+        return (f"the refined loss {res.final_loss:.4f} px is higher than the start's "
+                f"{res.initial_loss:.4f} px")
+    if refine.weak_max is not None and res.weak_steps.size and \
+            np.abs(res.weak_steps).max() > refine.weak_max + 1e-6:
+        return (f"it moves {np.abs(res.weak_steps).max():.2f} steps along a weak direction, "
+                f"more than weak_max = {refine.weak_max:g} allows")
+    moved = abs(float(res.T[2, 3] - res.T_init[2, 3]))
+    if res.tz_bound_m is not None and moved > res.tz_bound_m + 1e-9:
+        return (f"it moves t_z by {100 * moved:.2f} cm, more than the "
+                f"{100 * res.tz_bound_m:.2f} cm that tz_sigmas = {refine.tz_sigmas:g} allows")
+    return None
 
 
 def refine_extrinsics(samples, calib: Calibration, T_init=None,
