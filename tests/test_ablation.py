@@ -318,7 +318,7 @@ def test_the_record_command_always_names_its_thread_count():
     was made with: 2 for the committed record. One made before the field existed trained
     on torch's default count of a machine it does not name: its command names no count
     (none would reproduce it for sure) and its tables say so."""
-    from smallobs_lite.ablation import _command
+    from smallobs_lite.ablation.report import _command
 
     rec = json.loads((Path(__file__).resolve().parents[1] / "results" / "ablation.json")
                      .read_text())
