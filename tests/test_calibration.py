@@ -10,11 +10,10 @@ from scipy.spatial.distance import directed_hausdorff
 from scipy.spatial.transform import Rotation
 
 from smallobs_lite.data import T_CAM_LIDAR_AXES, Calibration
+from smallobs_lite.extrinsics.loss import PackedSamples, distance_transform
 from smallobs_lite.extrinsics.observability import observability
 from smallobs_lite.extrinsics.refine import (
     CalibSample,
-    PackedSamples,
-    distance_transform,
     extrinsic_error,
     hausdorff_loss,
     make_samples,

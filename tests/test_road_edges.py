@@ -246,8 +246,8 @@ def test_saturating_l1_edges_resist_a_far_false_sample_that_bends_geman_mcclure(
     them; Geman-McClure edges, flat near the boundary, let it bend pitch by ~0.3 deg,
     saturating-l1 edges (slope 1, as the obstacle term) hold it. Trimming off: the cost
     alone decides."""
-    from smallobs_lite.extrinsics.loss import ROBUST, saturating_l1
-    from smallobs_lite.extrinsics.refine import CalibSample, distance_transform
+    from smallobs_lite.extrinsics.loss import ROBUST, distance_transform, saturating_l1
+    from smallobs_lite.extrinsics.refine import CalibSample
     from smallobs_lite.params import EDGE_RHOS
 
     assert tuple(ROBUST) == EDGE_RHOS
@@ -277,7 +277,7 @@ def test_every_bound_holds_at_once_on_the_result():
     """weak_max = 0 with a start whose rotation alone moves t_z past its bound, and a tight
     trust region: the returned correction is inside all three (alternating projections,
     and only feasible iterates are candidates)."""
-    from smallobs_lite.extrinsics.refine import _Bounds
+    from smallobs_lite.extrinsics.bounds import Bounds
 
     narrow = box_scene(T_TRUE, n_boxes=12, seed=3, spread=0.02)
     T0 = perturb(T_TRUE, np.random.default_rng(6), min_deg=1.5, max_deg=1.5, max_cm=1.0)
@@ -290,7 +290,7 @@ def test_every_bound_holds_at_once_on_the_result():
     # The projection itself, on random corrections.
     rng = np.random.default_rng(0)
     weak = np.linalg.qr(rng.normal(size=(6, 2)))[0]
-    b = _Bounds(weak, 0.5, np.array([0.02] * 3 + [np.radians(0.1)] * 3), 0.004,
+    b = Bounds(weak, 0.5, np.array([0.02] * 3 + [np.radians(0.1)] * 3), 0.004,
                 np.array([0.05, -0.45, -0.25]), np.radians(2.0), 0.1)
     for _ in range(50):
         xi, ok = b.project(np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 0.05, 3)])
@@ -352,11 +352,11 @@ def test_the_bounds_projection_is_exact_when_the_weak_direction_is_nearly_t_z():
     SLSQP on the exact, nonlinear t_z constraint)."""
     from scipy.optimize import minimize
 
-    from smallobs_lite.extrinsics.refine import _Bounds
+    from smallobs_lite.extrinsics.bounds import Bounds
 
     w = np.array([0.17, -0.05, -0.95, -0.03, -0.01, 0.25])
     scale = np.array([0.02] * 3 + [np.radians(0.1)] * 3)
-    b = _Bounds((w / np.linalg.norm(w))[:, None], 1.0, scale, 0.0146,
+    b = Bounds((w / np.linalg.norm(w))[:, None], 1.0, scale, 0.0146,
                 np.array([-0.049, -0.338, -0.309]), np.radians(5.0), 0.3)
     rng = np.random.default_rng(4)
     for _ in range(30):
