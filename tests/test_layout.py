@@ -117,6 +117,24 @@ def private_imports() -> list[str]:
     return out
 
 
+def test_every_package_import_names_a_module_that_exists():
+    """A relative import in a function body runs only when called: one that climbs the
+    wrong number of levels (after a module became a package) must fail here, not in a
+    chapter."""
+    mods = _modules()
+    bad = []
+    for name, f in mods.items():
+        base = name.split(".") if f.name == "__init__.py" else name.split(".")[:-1]
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                b = base[: len(base) - node.level + 1]
+                mod = ".".join(b + ([node.module] if node.module else []))
+                if mod not in mods and not all(f"{mod}.{a.name}" in mods for a in node.names):
+                    bad.append(f"{name}:{node.lineno} from {'.' * node.level}"
+                               f"{node.module or ''} -> {mod}")
+    assert not bad, bad
+
+
 def test_no_private_name_is_imported_across_packages():
     """A package's private helpers are its own: another package that needs one gets a
     public, documented name (report.py once built its network input through
