@@ -8,7 +8,7 @@ road, the segments (ring, first, last, point count) and the breakpoint signs as 
 temporal kinds; per reference checkpoint, the classes it predicts at its operating point
 on the sample test frames (within 0.05 % of a frame's pixels: a probability on the
 threshold may flip with the CPU's arithmetic, ``segmenter.train.predict``) and its logits'
-sum.
+sum; the extrinsics refinement from the coarse start (its T within 1e-7).
 
 A change that is meant to change outputs rewrites the file in the same commit
 (``python tests/test_stage_outputs.py --write``), so that its diff shows what moved.
@@ -99,6 +99,26 @@ def checkpoint_outputs() -> dict:
     return out
 
 
+def refinement_outputs() -> dict:
+    """The extrinsics refinement from the coarse start on the first test sequence: default
+    objective and the paper's loss alone, detector-selected samples, 40 iterations."""
+    from smallobs_lite.data.paths import sample_sequence
+    from smallobs_lite.extrinsics.refine import make_samples, refine_extrinsics
+
+    seq = sample_sequence("test", 0)
+    c = seq.calibration
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        samples = make_samples(seq, select="detector", T_init=c.T_cam_lidar_coarse)
+        for name, kw in {"default": {}, "paper": {"edge": 0.0, "centre": 0.0, "slack": 0.0,
+                                                 "loss": "hard"}}.items():
+            r = refine_extrinsics(samples, c, c.T_cam_lidar_coarse, max_iters=40, **kw)
+            out[name] = {"T": np.asarray(r.T).tolist(), "final_loss": float(r.final_loss),
+                         "iterations": int(r.iterations)}
+    return out
+
+
 def _committed() -> dict:
     return json.loads(OUTPUTS.read_text())
 
@@ -135,12 +155,25 @@ def test_reference_checkpoints_predict_the_committed_classes():
         assert got[name]["logit_sum"] == pytest.approx(want[name]["logit_sum"], rel=1e-5)
 
 
+def test_the_refinement_reaches_the_committed_extrinsics():
+    """Bound: 1e-7 in each entry of T (rotation entries, and metres), far below the
+    refinement's 2 cm / 0.1 deg targets; the same iterations."""
+    want, got = _committed()["refinement"], refinement_outputs()
+    assert set(got) == set(want)
+    for name in want:
+        np.testing.assert_allclose(got[name]["T"], want[name]["T"], rtol=0, atol=1e-7,
+                                   err_msg=name)
+        assert got[name]["final_loss"] == pytest.approx(want[name]["final_loss"], rel=1e-6)
+        assert got[name]["iterations"] == want[name]["iterations"]
+
+
 def main(argv: list[str]) -> int:
     if argv != ["--write"]:
         print("usage: python tests/test_stage_outputs.py --write   (rewrites "
               f"{OUTPUTS.name} from this code)", file=sys.stderr)
         return 2
-    data = {"lidar": lidar_outputs(), "checkpoints": checkpoint_outputs()}
+    data = {"lidar": lidar_outputs(), "checkpoints": checkpoint_outputs(),
+            "refinement": refinement_outputs()}
     tmp = OUTPUTS.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n")
     tmp.replace(OUTPUTS)

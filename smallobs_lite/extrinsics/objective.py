@@ -6,7 +6,7 @@ Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -74,28 +74,23 @@ class Objective:
     outlier). ``slack_beta`` [1/px]: sharpness of the soft minimum of the vertical slacks
     (large: the smallest slack only; small: their mean). ``edge_scale`` [px]: where the
     road-edge term saturates (:mod:`smallobs_lite.extrinsics.edges`).
+
+    Every weight and shape is a field of ``params`` (:class:`~smallobs_lite.params.
+    RefineParams`: ``loss``, ``beta``, ``centre``, ``slack``, ``huber``, ``slack_beta``,
+    ``edge``, ``edge_scale``, ``edge_rho``), read where it is used: a new term is a field
+    there and its lines here.
     """
 
-    kind: str = RefineParams.loss
-    beta: float = RefineParams.beta
-    centre: float = RefineParams.centre
-    slack: float = RefineParams.slack
-    huber: float = RefineParams.huber
-    slack_beta: float = RefineParams.slack_beta
-    edge: float = RefineParams.edge
-    edge_scale: float = RefineParams.edge_scale
-    edge_rho: str = RefineParams.edge_rho
-
-    def __post_init__(self):
-        if self.edge_rho not in ROBUST:
-            raise ValueError(f"Objective.edge_rho: expected one of {tuple(ROBUST)}, got "
-                             f"{self.edge_rho!r}")
+    params: RefineParams = field(default_factory=RefineParams)
 
     @classmethod
     def from_params(cls, p: RefineParams) -> Objective:
-        return cls(kind=p.loss, beta=p.beta, centre=p.centre, slack=p.slack, huber=p.huber,
-                   slack_beta=p.slack_beta, edge=p.edge, edge_scale=p.edge_scale,
-                   edge_rho=p.edge_rho)
+        return cls(p)
+
+    @property
+    def edge(self) -> float:
+        """The road-edge term's weight (0: the term is off)."""
+        return self.params.edge
 
     def __call__(self, packed: PackedSamples | None, K, T, weights=None,
                  edges: PackedSamples | None = None):
@@ -103,29 +98,31 @@ class Objective:
         total = torch.zeros((), dtype=torch.float64)
         if packed is not None:
             total = total + self._obstacles(packed, K, T, weights)
-        if self.edge and edges is not None:
+        p = self.params
+        if p.edge and edges is not None:
             d = edges.terms(K, T, extras=False).hausdorff
-            total = total + self.edge * ROBUST[self.edge_rho](d, self.edge_scale).mean()
+            total = total + p.edge * ROBUST[p.edge_rho](d, p.edge_scale).mean()
         return total
 
     def _obstacles(self, packed, K, T, weights):
         torch = import_torch()
-        t = packed.terms(K, T, extras=bool(self.centre or self.slack))
-        total = packed.reduce(t.hausdorff, self.kind, self.beta, weights)
-        if self.centre and t.centre.numel():
+        p = self.params
+        t = packed.terms(K, T, extras=bool(p.centre or p.slack))
+        total = packed.reduce(t.hausdorff, p.loss, p.beta, weights)
+        if p.centre and t.centre.numel():
             c = torch.nn.functional.huber_loss(t.centre, torch.zeros_like(t.centre),
-                                               reduction="none", delta=self.huber)
+                                               reduction="none", delta=p.huber)
             if weights is not None:
                 w = weights[packed.sid[packed.seg_a]]
                 c_mean = (c * w).sum() / w.sum().clamp(min=1e-12)
             else:
                 c_mean = c.mean()
-            total = total + self.centre * c_mean
-        if self.slack and t.slack.numel():
-            s = -self.slack_beta * t.slack
+            total = total + p.centre * c_mean
+        if p.slack and t.slack.numel():
+            s = -p.slack_beta * t.slack
             if weights is not None:
                 keep = weights[packed.sid] > 0
                 s = s[keep]
-            sm = (torch.logsumexp(s, 0) - np.log(s.numel())) / self.slack_beta
-            total = total + self.slack * sm
+            sm = (torch.logsumexp(s, 0) - np.log(s.numel())) / p.slack_beta
+            total = total + p.slack * sm
         return total

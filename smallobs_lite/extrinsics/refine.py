@@ -198,8 +198,9 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         principal point by ``t_z / Z``: every point moves by a fraction of a pixel, and
         systematic errors of a pixel (rasterised masks, road ends) pull t_z by
         centimetres (chapter 05). None: unbounded.
-    objective : an :class:`Objective` overriding ``loss``, ``beta``, ``centre``, ``slack``,
-        ``edge``, ``edge_scale``, ``edge_rho``.
+    objective : an :class:`Objective` to minimise instead of the one of ``params`` (its
+        own RefineParams decide ``loss``, ``beta``, ``centre``, ``slack``, ``huber``,
+        ``slack_beta``, ``edge``, ``edge_scale``, ``edge_rho``).
 
     Returns
     -------
