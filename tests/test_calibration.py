@@ -322,3 +322,17 @@ def test_the_refusal_policy_is_the_package_s():
     T[2, 3] = 0.03
     moved = SimpleNamespace(**{**vars(ok), "T": T})
     assert "moves t_z by 3.00 cm, more than the 2.00 cm" in refusal_of(moved, p)
+
+
+def test_pool_samples_takes_sequence_folders_too():
+    """A folder, as every other 'sequences' argument takes (it raised AttributeError)."""
+    from smallobs_lite.data import load_sequence, load_split
+    from smallobs_lite.data.paths import samples_root
+    from smallobs_lite.extrinsics.refine import pool_samples
+
+    folders = load_split(samples_root(), "train")
+    got = pool_samples(folders, frames_per_sequence=1, select="truth")
+    want = pool_samples([load_sequence(f) for f in folders], frames_per_sequence=1,
+                        select="truth")
+    assert len(got) == len(want) > 0
+    assert [s.sequence for s in got] == [s.sequence for s in want]

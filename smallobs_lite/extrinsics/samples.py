@@ -246,8 +246,8 @@ def pool_samples(sequences, frames_per_sequence: int | None = None, select: str 
 
     Parameters
     ----------
-    sequences : Sequences with labels, all with the same camera and coarse extrinsics
-        (checked: :func:`same_rig`).
+    sequences : Sequences (or their folders) with labels, all with the same camera and
+        coarse extrinsics (checked: :func:`same_rig`).
     frames_per_sequence : labelled frames taken from each sequence, evenly spaced over it
         (None: all). Memory grows with the frames: a road-edge sample keeps a crop of
         most of the image (about 2 MB).
@@ -262,7 +262,9 @@ def pool_samples(sequences, frames_per_sequence: int | None = None, select: str 
                                             frames_per_sequence < 1):
         raise ValueError(f"frames_per_sequence: expected a positive integer or None, got "
                          f"{frames_per_sequence!r}")
-    seqs = list(sequences)
+    from ..data import as_sequences
+
+    seqs = as_sequences(sequences)
     # What every sequence's samples are selected with must be one T.
     if T_init is not None:  # an explicit start: the sequences need only share the camera
         start = "K"
