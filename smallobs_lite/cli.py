@@ -799,13 +799,12 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
     from .params import BaselineParams, describe
 
-    objs = {"method": MethodParams(), "refine": RefineParams(), "train": TrainParams(),
-            "baselines": BaselineParams()}
-    if args.json:
+    objs = {"method": MethodParams(), "refine": RefineParams(), "train": TrainParams()}
+    if args.json:  # what --params FILE.json takes (the baselines are set in Python only)
         print(json.dumps({k: v.to_dict() for k, v in objs.items()}, indent=1))
         return 0
     print(f"{'parameter':<28} {'default':<16} {'unit':<10} {'paper':<16} meaning")
-    for v in objs.values():
+    for v in [*objs.values(), BaselineParams()]:
         print(describe(v))
     return 0
 

@@ -265,3 +265,19 @@ def test_a_recording_numbered_from_100_goes_through_calibrate_and_pooling(tmp_pa
     assert "2 sequences pooled" in capsys.readouterr().out
     assert main(["calibrate", str(seqs[0].path), "--frames", "100:104"]) in (0, 1)
     assert f"{seqs[0].name}: 4 frames" in capsys.readouterr().out
+
+
+def test_what_params_json_prints_is_what_params_takes(tmp_path, capsys):
+    """`params --json` is the documented starting point for --params FILE.json: the file
+    it prints must be accepted as it is (a section it printed once was refused)."""
+    from smallobs_lite.cli import build_parser, main, train_params_of
+    from smallobs_lite.params import TrainParams
+
+    assert main(["params", "--json"]) == 0
+    f = tmp_path / "params.json"
+    f.write_text(capsys.readouterr().out)
+    args = build_parser().parse_args(["train", "--out", str(tmp_path / "run"),
+                                      "--params", str(f)])
+    assert train_params_of(args) == TrainParams()
+    assert main(["params"]) == 0
+    assert "baselines.ransac_distance" in capsys.readouterr().out  # the table lists them

@@ -4,6 +4,7 @@ optional dependencies stay optional."""
 from __future__ import annotations
 
 import ast
+import importlib
 import subprocess
 import sys
 from collections import defaultdict
@@ -129,9 +130,14 @@ def test_every_package_import_names_a_module_that_exists():
             if isinstance(node, ast.ImportFrom) and node.level:
                 b = base[: len(base) - node.level + 1]
                 mod = ".".join(b + ([node.module] if node.module else []))
-                if mod not in mods and not all(f"{mod}.{a.name}" in mods for a in node.names):
+                if mod not in mods:
                     bad.append(f"{name}:{node.lineno} from {'.' * node.level}"
                                f"{node.module or ''} -> {mod}")
+                    continue
+                # Each name is an attribute of that module or one of its submodules.
+                m = importlib.import_module(mod)
+                bad += [f"{name}:{node.lineno} {mod}.{a.name}" for a in node.names
+                        if not hasattr(m, a.name) and f"{mod}.{a.name}" not in mods]
     assert not bad, bad
 
 

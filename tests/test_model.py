@@ -83,9 +83,9 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
 
 
 def test_every_network_is_built_from_its_configuration(tmp_path):
-    """One factory (issue: one place composes): a checkpoint's configuration rebuilds the
-    network it saved, a broken one is refused naming the file and the field, and training
-    builds its network through the same factory (same seed, same weights)."""
+    """One factory (issue: one place composes): build_model makes what CompactSegmenter
+    makes from the same seed, a checkpoint's configuration rebuilds the network it saved,
+    and a broken one is refused naming the file and the field."""
     from smallobs_lite.params import TrainParams
     from smallobs_lite.segmenter.model import (
         build_model,

@@ -99,7 +99,7 @@ def test_pipeline_matches_a_hand_wired_aggregator_and_holds_its_state():
     for k in seq.indices[:6]:
         fr = seq.read_frame(k)
         got = pipe(fr, seq)
-        seg = sol.run_frame(fr.points).segments
+        seg = _stage_by_stage(fr.points, seq.calibration, sol.MethodParams())[3]
         cm = confidence_map(fr.points[seg.mask], seq.calibration)
         want = ta.step(fr.image, cm, lidar_rois(fr.points, seg, seq.calibration), fr.pose,
                        fr.index, fr.points[seg.mask])

@@ -73,27 +73,40 @@ def test_a_registered_road_method_runs_through_the_pipeline_and_the_widget(band)
         got = pipe.run(seq.read_frame(k), seq)
         np.testing.assert_array_equal(got.road, toy(got.points, None, None, None))
     fr = seq.read_frame(seq.indices[4])
-    w = BreakpointExplorer(fr, seq.calibration, prm)
     calls = toy.calls
+    w = BreakpointExplorer(fr, seq.calibration, prm)
+    assert toy.calls == calls + 1  # the widget's first run_frame
     segs, _ = w.recompute(d_th=0.3)
+    assert toy.calls == calls + 1  # a slider move reuses the road, as with the built-ins
     np.testing.assert_array_equal(w.road, toy(fr.points, None, None, None))
     np.testing.assert_array_equal(segs.road, w.road)
-    assert toy.calls == calls + 1  # the slider reuses the road, as with the built-in ones
 
 
-def test_a_registered_road_method_runs_through_the_ablation(band, tmp_path):
+def test_a_registered_road_method_runs_through_the_ablation(band, tmp_path, monkeypatch):
+    import smallobs_lite.segmenter.inputs as inputs
     from smallobs_lite.ablation import AblationSettings, run_ablation
     from smallobs_lite.params import RefineParams, TrainParams
 
     toy, _ = band
+    built = []
+    real = inputs.build_set
+
+    def spy(sequences, input="rgb+cm", params=None, **kw):
+        before = toy.calls
+        out = real(sequences, input, params, **kw)
+        built.append((input, params.lidar.road, len(out), toy.calls - before))
+        return out
+
+    monkeypatch.setattr(inputs, "build_set", spy)  # the ablation imports it when it runs
     tiny = TrainParams(iters=2, eval_every=2, batch=2, crop=(48, 64))
     s = AblationSettings(seeds=1, configs=("cm/true-s5",), max_frames=2, base=None,
                          train=tiny, calib_frames=2, refine=RefineParams(max_iters=5),
                          method=_params("band"), checkpoints=())
     rec = run_ablation(samples_root(), s, out=tmp_path, progress=False)
     assert rec["settings"]["method"]["lidar"]["road"] == "band"
-    # Every map of every split it built came through the toy (2 frames a sequence).
-    assert toy.calls >= 2 * 3
+    # Every split's maps were built with the toy road, one call per frame of the split.
+    assert [(i, r) for i, r, _, _ in built] == [("rgb+cm", "band")] * 3
+    assert all(calls == frames > 0 for _, _, frames, calls in built), built
 
 
 def test_registering_is_checked(band):

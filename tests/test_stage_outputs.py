@@ -1,7 +1,8 @@
 """Every stage's outputs on the sample frames, against the committed ``stage_outputs.json``:
 a refactor that says "no behaviour change" must leave every one of them as it was.
 
-What is recorded, per sample frame and per built-in road method: the obstacle mask, the
+What is recorded, per sample frame and per built-in road method (with and without the
+height gate, and with the ground plane refused): the obstacle mask, the
 road, the segments (ring, first, last, point count) and the breakpoint signs as digests
 (discrete: identical on every CPU), the ground plane and the confidence map's sum
 (floats: within 1e-9 and 1e-6 relative); per sequence, the propagated maps' sums for both
@@ -27,6 +28,12 @@ import pytest
 
 OUTPUTS = Path(__file__).with_name("stage_outputs.json")
 ROADS = ("auto", "curbs", "ground", "labels", "none")
+#: Entry name -> LidarParams fields: each road method with and without the height gate
+#: (no gate: a plane only where the method needs one), and a refused plane (a sensor
+#: height no scan has: "ground" and "auto" then find no road).
+VARIANTS = [(road, {"road": road}) for road in ROADS] + [
+    (f"{road}/no-gate", {"road": road, "max_height": None}) for road in ROADS] + [
+    ("auto/refused-plane", {"road": "auto", "sensor_height": (10.0, 11.0)})]
 CHECKPOINTS = ("rgb", "rgb+cm", "rgb+cm+tp")
 
 
@@ -53,11 +60,11 @@ def lidar_outputs() -> dict:
                 seq = load_sequence(path)
                 for k in seq.indices:
                     fr = seq.read_frame(k)
-                    for road in ROADS:
-                        prm = sol.MethodParams(lidar=sol.LidarParams(road=road))
+                    for key, lidar in VARIANTS:
+                        prm = sol.MethodParams(lidar=sol.LidarParams(**lidar))
                         r = sol.run_frame(fr, seq.calibration, prm, label=fr.label)
                         s = r.segments
-                        out[f"{seq.name}/{k}/{road}"] = {
+                        out[f"{seq.name}/{k}/{key}"] = {
                             "mask": _digest(r.obstacle_mask), "road": _digest(r.road),
                             "segments": _digest(s.ring, s.first, s.last, s.n_points, s.G),
                             "plane": None if r.plane is None else [float(v) for v in r.plane],

@@ -47,10 +47,19 @@ from .run import (
     refine_split_extrinsics,
     run_ablation,
 )
-from .settings import CONFIGS, PAPER, TABLES, AblationSettings, unpack_bits
+from .settings import (
+    CONFIGS,
+    METRICS,
+    PAPER,
+    SPLIT_METRICS,
+    TABLES,
+    AblationSettings,
+    unpack_bits,
+)
 
 __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
            "format_tables", "refine_split_extrinsics", "refine_pooled_extrinsics",
            "CALIBRATIONS", "instance_distance", "config_params", "config_inputs",
            "instance_meta", "instance_identity", "reference_coverage", "row_interval",
-           "curve_thresholds", "SUBSETS", "CURVE_LEVELS", "BANDS", "unpack_bits"]
+           "curve_thresholds", "SUBSETS", "CURVE_LEVELS", "BANDS", "unpack_bits", "METRICS",
+           "SPLIT_METRICS"]

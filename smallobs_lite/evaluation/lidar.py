@@ -30,10 +30,26 @@ def _obstacle_mask(detector, frame, seq) -> np.ndarray:
             warnings.simplefilter("ignore")
             return run_frame(frame, seq.calibration if oracle else None, detector,
                              label=frame.label if oracle else None).obstacle_mask
-    if not callable(detector):
-        raise TypeError(f"detectors: expected a MethodParams or a callable points -> mask, "
-                        f"got {type(detector).__name__}")
     return detector(frame.points)
+
+
+def _check_detector(name: str, detector) -> None:
+    import inspect
+
+    if isinstance(detector, MethodParams):
+        return
+    if not callable(detector):
+        raise TypeError(f"detectors[{name!r}]: expected a MethodParams or a callable "
+                        f"points -> mask, got {type(detector).__name__}")
+    try:
+        inspect.signature(detector).bind(np.zeros((0, 5), np.float32))
+    except TypeError:
+        raise TypeError(f"detectors[{name!r}]: a detector takes the points alone (points "
+                        "-> (N,) bool mask); the (points, frame, sequence) form is gone: "
+                        "give the geometric detector as its MethodParams (the labels "
+                        "oracle included)") from None
+    except ValueError:  # no signature to read (a builtin): called as it is
+        pass
 
 
 def evaluate_lidar(sequences, detectors: dict[str, MethodParams | Callable], bands=DISTANCE_BANDS,
@@ -52,6 +68,10 @@ def evaluate_lidar(sequences, detectors: dict[str, MethodParams | Callable], ban
           (:class:`~smallobs_lite.lidar.baselines.RansacDetector`, a trained
           :class:`~smallobs_lite.lidar.baselines.Conv1DDetector`). It sees the points
           only, so it cannot read the label.
+
+        The geometric detector's per-frame diagnostics (``run_frame``'s warnings, e.g. a
+        road estimate covering little ground) are not raised here: the scores are the
+        report.
     bands : distance bands [m] for the instance hit rate.
 
     Returns
@@ -61,6 +81,8 @@ def evaluate_lidar(sequences, detectors: dict[str, MethodParams | Callable], ban
     pixels in the image, *hittable* when at least one LiDAR return lies on it, and *hit*
     when the detector flags at least one of those returns.
     """
+    for name, det in detectors.items():
+        _check_detector(name, det)
     seqs = as_sequences(sequences)
     res = {name: {"tp": 0, "fp": 0, "fn": 0,
                   "band_counts": np.zeros((len(bands), 3), np.int64)} for name in detectors}

@@ -42,7 +42,7 @@ from ..optional import import_torch
 from ..params import LOSSES, RefineParams, resolve
 from .bounds import Bounds
 from .errors import axis_errors, extrinsic_error, perturb
-from .loss import PackedSamples, pack
+from .loss import CROP_MARGIN, ROBUST, PackedSamples, distance_transform, pack
 from .objective import Objective, _camera, hausdorff_loss, pack_samples
 from .observability import Observability, observability
 from .samples import (
@@ -60,7 +60,8 @@ __all__ = [
     "LOSSES", "CalibSample", "RefineResult", "make_samples", "edge_sample", "pool_samples",
     "same_rig", "extrinsic_error",
     "axis_errors", "perturb", "pack_samples", "hausdorff_loss", "Objective",
-    "refine_extrinsics", "refusal_of",
+    "refine_extrinsics", "refusal_of", "CROP_MARGIN", "ROBUST", "PackedSamples",
+    "distance_transform",
 ]
 
 

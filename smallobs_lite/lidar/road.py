@@ -410,12 +410,14 @@ def register_road_method(name: str, function: Callable, *, needs_plane: bool,
     return method
 
 
-for _name, _fn, _plane, _label in [("auto", road_auto, True, False),
-                                   ("curbs", road_curbs, True, False),
-                                   ("ground", road_ground, True, False),
-                                   ("labels", road_labels, False, True),
-                                   ("none", road_none, False, False)]:
-    register_road_method(_name, _fn, needs_plane=_plane, needs_label=_label)
+# The built-in methods, set (not registered) so that reloading this module replaces them.
+ROAD_METHODS.update({
+    "auto": RoadMethod(road_auto, needs_plane=True),
+    "curbs": RoadMethod(road_curbs, needs_plane=True),
+    "ground": RoadMethod(road_ground, needs_plane=True),
+    "labels": RoadMethod(road_labels, needs_plane=False, needs_label=True),
+    "none": RoadMethod(road_none, needs_plane=False),
+})
 
 
 def plane_needed(params: LidarParams) -> bool:

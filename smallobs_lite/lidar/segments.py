@@ -197,7 +197,9 @@ def mask_segments(points, mask, params: LidarParams | None = None, *,
     Temporal propagation places its ROIs at segment ends (:func:`~smallobs_lite.maps.
     temporal.lidar_rois`); this gives a detector that returns only a mask those ends, so
     that every temporal kind runs with every detector. On the geometric detector's own
-    mask it gives its segments back, except that two segments which touch become one.
+    mask it gives its segments back, except that two segments which touch become one and
+    a run across a ring's seam (its first and last azimuths) stays two. Flagged points
+    the ring scan leaves out (non-finite) stay in ``mask`` but in no segment.
 
     Parameters
     ----------
