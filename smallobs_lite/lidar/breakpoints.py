@@ -81,6 +81,11 @@ class RingScan:
     key: tuple = ()  # LidarParams.scan_key() of the parameters used
 
     @property
+    def ring_of(self) -> np.ndarray:
+        """(M,) int64 the ring of each position, as an index into ``ring_ids``."""
+        return np.repeat(np.arange(self.ring_ids.size), self.end - self.start)
+
+    @property
     def prev(self) -> np.ndarray:
         """(M,) int64 position of the previous return in the ring (circular)."""
         prev = np.arange(-1, self.index.size - 1, dtype=np.int64)

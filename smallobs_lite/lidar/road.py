@@ -52,7 +52,7 @@ def _curb_bounds(rs: RingScan, height: np.ndarray | None, max_span: float,
     az, G = rs.azimuth, rs.G
     # All rings at once: positions are grouped by ring, so "the previous return" is the
     # previous position, wrapping to the ring's last one at its first.
-    ring_of = np.repeat(np.arange(R), rs.end - rs.start)
+    ring_of = rs.ring_of
     prev = np.arange(rs.index.size) - 1
     nonempty = rs.end > rs.start
     prev[rs.start[nonempty]] = rs.end[nonempty] - 1
@@ -274,7 +274,7 @@ def _widest_runs(ok: np.ndarray, rs: RingScan, max_span: float) -> np.ndarray:
     out = np.zeros(rs.index.size, bool)
     if pos.size == 0:
         return out
-    ring = np.repeat(np.arange(rs.ring_ids.size), rs.end - rs.start)[pos]
+    ring = rs.ring_of[pos]
     a = rs.azimuth[pos]
     new_run = np.ones(pos.size, bool)
     new_run[1:] = (ring[1:] != ring[:-1]) | (np.diff(a) > max_span)
@@ -323,7 +323,7 @@ def _ground_positions(P: np.ndarray, rs: RingScan, height, prm: LidarParams) -> 
                         prm.plane_distance, height, prm.road_start)
 
 
-def _on_positions(P: np.ndarray, rs: RingScan, pos_road: np.ndarray) -> np.ndarray:
+def _on_positions(rs: RingScan, pos_road: np.ndarray) -> np.ndarray:
     out = np.zeros(rs.n_points, dtype=bool)
     out[rs.index] = pos_road
     return out
@@ -335,13 +335,13 @@ def road_curbs(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None)
     not found. A curb breakpoint must sit at ``curb_height`` above the ground plane, so
     that cars and poles are not taken for curbs."""
     between, _ = _between_curbs(rs, _heights(P, rs, plane), prm)
-    return _on_positions(P, rs, between)
+    return _on_positions(rs, between)
 
 
 def road_ground(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
     """``"ground"``: LiDAR-only, for roads without curbs: the ground plane's dark asphalt
     returns (``_ground_mask``); uses no labels."""
-    return _on_positions(P, rs, _ground_positions(P, rs, _heights(P, rs, plane), prm))
+    return _on_positions(rs, _ground_positions(P, rs, _heights(P, rs, plane), prm))
 
 
 def road_auto(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
@@ -349,7 +349,7 @@ def road_auto(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):
     are found."""
     height = _heights(P, rs, plane)  # shared by both estimates
     between, found = _between_curbs(rs, height, prm)
-    return _on_positions(P, rs, _ground_positions(P, rs, height, prm) & (between | ~found))
+    return _on_positions(rs, _ground_positions(P, rs, height, prm) & (between | ~found))
 
 
 def road_labels(P, prm: LidarParams, rs: RingScan, plane, label=None, calib=None):

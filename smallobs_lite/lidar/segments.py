@@ -221,7 +221,7 @@ def mask_segments(points, mask, params: LidarParams | None = None, *,
         raise ValueError(f"mask: expected a bool mask of shape ({rs.n_points},), got "
                          f"{m.dtype} {m.shape}")
     on = m[rs.index]
-    ring_of = np.repeat(np.arange(rs.ring_ids.size), rs.end - rs.start)
+    ring_of = rs.ring_of
     same = ring_of[1:] == ring_of[:-1]
     begins, ends = on.copy(), on.copy()
     begins[1:] &= ~(on[:-1] & same)
