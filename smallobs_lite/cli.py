@@ -147,14 +147,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
     from .data.truth import has_truth
     from .extrinsics.observability import XI_NAMES
-    from .extrinsics.refine import (
-        axis_errors,
-        make_samples,
-        pool_samples,
-        refine_extrinsics,
-        refusal_of,
-        same_rig,
-    )
+    from .extrinsics.refine import axis_errors, refine_rig, same_rig
 
     seqs = _calibration_sequences(args.sequence)
     if args.frames_per_sequence is not None and args.frames_per_sequence < 1:
@@ -162,10 +155,9 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                          f"{args.frames_per_sequence}")
     if args.frames is not None and args.frames_per_sequence is not None:
         raise ValueError("--frames and --frames-per-sequence: give one of them")
-    pooled = len(seqs) > 1 or args.frames_per_sequence is not None
     if len(seqs) > 1 and args.frames is not None:
         raise ValueError("--frames: several sequences are pooled; use --frames-per-sequence")
-    if pooled:
+    if len(seqs) > 1 or args.frames_per_sequence is not None:
         same_rig([q.calibration for q in seqs], "calibrate", names=[str(q.path) for q in seqs],
                  start="T_cam_lidar_coarse" if args.init == "coarse" else "T_cam_lidar")
     seq = seqs[0]
@@ -184,18 +176,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         flags["weak_max"] = None if args.weak_max.lower() == "none" else \
             _number(args.weak_max, "--weak-max")
     refine = refine.replace(**flags)
-    if pooled:
-        samples = pool_samples(seqs, frames_per_sequence=args.frames_per_sequence,
-                               select=args.select, T_init=T0, params=refine,
-                               lidar=method.lidar)
-    else:
-        samples = make_samples(seq, frames=_parse_frames(args.frames, seq), select=args.select,
-                               T_init=T0, params=refine, lidar=method.lidar)
-    if not any(s.kind == "obstacle" for s in samples) and not refine.edge:
+    rig = refine_rig(seqs, T0, refine, frames=_parse_frames(args.frames, seq),
+                     frames_per_sequence=args.frames_per_sequence, select=args.select,
+                     lidar=method.lidar)
+    samples, res = rig.samples, rig.result
+    if res is None or (not any(s.kind == "obstacle" for s in samples) and not refine.edge):
         where = seq.path if len(seqs) == 1 else f"{len(seqs)} sequences ({seq.path} ...)"
         raise ValueError(f"{where}: no frame with labelled obstacles and LiDAR obstacle "
                          "points near them")
-    res = refine_extrinsics(samples, c, T0, refine)
     obst = [s for s in samples if s.kind == "obstacle"]
     edges = [s for s in samples if s.kind == "edge"]
     name = seq.name if len(seqs) == 1 else f"{len(seqs)} sequences pooled ({seqs[0].name} ...)"
@@ -229,9 +217,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"note       {f}")
     print("params     " + json.dumps({"refine": refine.to_dict(),
                                       "lidar": method.lidar.to_dict()}))
-    refusal = refusal_of(res, refine)
-    if refusal:
-        print(f"refused    {refusal}; nothing written", file=sys.stderr)
+    if rig.refusal:
+        print(f"refused    {rig.refusal}; nothing written", file=sys.stderr)
         return 1
     if out is not None:
         from .data.camera import Calibration

@@ -336,3 +336,41 @@ def test_pool_samples_takes_sequence_folders_too():
                         select="truth")
     assert len(got) == len(want) > 0
     assert [s.sequence for s in got] == [s.sequence for s in want]
+
+
+def test_refine_rig_is_sampling_then_refining():
+    """refine_rig (what calibrate and the ablation call) gives what its two steps give by
+    hand, for one sequence and pooled; with no sample it keeps the start and says so."""
+    from smallobs_lite.data import load_split
+    from smallobs_lite.data.paths import sample_sequence, samples_root
+    from smallobs_lite.extrinsics.refine import (
+        make_samples,
+        pool_samples,
+        refine_extrinsics,
+        refine_rig,
+        refusal_of,
+    )
+    from smallobs_lite.params import RefineParams
+
+    p = RefineParams(max_iters=40)
+    seq = sample_sequence("train", 0)
+    T0 = seq.calibration.T_cam_lidar_coarse
+    rig = refine_rig(seq, T0, p, frames=[0, 1, 2], select="truth")
+    by_hand = refine_extrinsics(make_samples(seq, frames=[0, 1, 2], select="truth",
+                                             T_init=T0, params=p), seq.calibration, T0, p)
+    assert np.array_equal(rig.T, by_hand.T) and not np.array_equal(rig.T, T0)
+    assert list(rig.frames()) == [seq.name] and set(rig.frames()[seq.name]) <= {0, 1, 2}
+    assert rig.frames()[seq.name] == sorted({s.index for s in rig.samples})
+    assert rig.refusal == refusal_of(rig.result, p)
+    folders = load_split(samples_root(), "train") + load_split(samples_root(), "val")
+    pooled = refine_rig(folders, T0, p, frames_per_sequence=2, select="truth")
+    want = refine_extrinsics(pool_samples(folders, frames_per_sequence=2, select="truth",
+                                          T_init=T0, params=p), seq.calibration, T0, p)
+    assert np.array_equal(pooled.T, want.T)
+    assert len(pooled.frames()) == len(folders)
+    empty = refine_rig(seq, T0, p, frames=[], select="truth")
+    assert empty.result is None and empty.refusal is None and np.array_equal(empty.T, T0)
+    with pytest.raises(ValueError, match="frames: several sequences are pooled"):
+        refine_rig(folders, T0, p, frames=[0])
+    with pytest.raises(ValueError, match="give one of them"):
+        refine_rig(seq, T0, p, frames=[0], frames_per_sequence=1)

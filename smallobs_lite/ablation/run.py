@@ -137,7 +137,7 @@ def refine_split_extrinsics(sequences, calib_frames: int = AblationSettings.cali
     the sequence has synthetic ground truth.
     """
     from ..data import as_sequences
-    from ..extrinsics.refine import extrinsic_error, make_samples, refine_extrinsics
+    from ..extrinsics.refine import extrinsic_error, refine_rig
 
     out = {}
     seqs = as_sequences(sequences)
@@ -150,16 +150,13 @@ def refine_split_extrinsics(sequences, calib_frames: int = AblationSettings.cali
         c = seq.calibration
         T0 = c.coarse(f"{seq.path / 'calib.json'}", REFINES_FROM_COARSE)
         frames = _labelled(seq)[:calib_frames]
-        samples = make_samples(seq, frames=frames, select="detector", T_init=T0,
-                               params=refine, lidar=lidar)
+        rig = refine_rig(seq, T0, refine, frames=frames, select="detector", lidar=lidar)
         entry = {"frames": [int(k) for k in frames]}
-        if samples:
-            res = refine_extrinsics(samples, c, T0, refine)
-            T = res.T
+        T, res = rig.T, rig.result
+        if res is not None:
             entry["loss"] = (float(res.initial_loss), float(res.final_loss))
             entry["flags"] = list(res.flags)
         else:
-            T = T0
             entry["loss"] = None
             entry["flags"] = ["no refinement samples: coarse extrinsics kept"]
         entry["T"] = np.asarray(T).tolist()
@@ -188,13 +185,7 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
     truth is known).
     """
     from ..data import as_sequences
-    from ..extrinsics.refine import (
-        axis_errors,
-        extrinsic_error,
-        pool_samples,
-        refine_extrinsics,
-        same_rig,
-    )
+    from ..extrinsics.refine import axis_errors, extrinsic_error, refine_rig, same_rig
 
     train = as_sequences(train)
     seqs = as_sequences(sequences)
@@ -203,21 +194,17 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
              names=[s.name for s in train + seqs])
     c = train[0].calibration
     T0 = c.coarse(f"{train[0].path / 'calib.json'}", REFINES_FROM_COARSE)
-    samples = pool_samples(train, frames_per_sequence=calib_frames, select="detector",
-                           T_init=T0, params=refine, lidar=lidar)
-    used: dict[str, set[int]] = {}
-    for smp in samples:
-        used.setdefault(smp.sequence, set()).add(int(smp.index))
-    summary = {"frames": sum(len(v) for v in used.values()), "samples": len(samples),
+    rig = refine_rig(train, T0, refine, frames_per_sequence=calib_frames, select="detector",
+                     lidar=lidar)
+    used = rig.frames()
+    T, res = rig.T, rig.result
+    summary = {"frames": sum(len(v) for v in used.values()), "samples": len(rig.samples),
                "sequences": [s.name for s in train]}
-    if samples:
-        res = refine_extrinsics(samples, c, T0, refine)
-        T = res.T
+    if res is not None:
         summary.update(loss=(float(res.initial_loss), float(res.final_loss)),
                        flags=list(res.flags), seconds=round(res.seconds, 2),
                        weak_steps=[round(float(v), 4) for v in res.weak_steps])
     else:
-        T = T0
         summary.update(loss=None, flags=["no refinement samples: coarse extrinsics kept"])
     if has_truth(train[0]):
         summary["axis_error_before"] = [round(float(v), 4) for v in
@@ -226,7 +213,7 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
                                        axis_errors(T, c.T_cam_lidar)]
     out = {}
     for seq in seqs:
-        entry = {"T": np.asarray(T).tolist(), "frames": sorted(used.get(seq.name, ())),
+        entry = {"T": np.asarray(T).tolist(), "frames": used.get(seq.name, []),
                  "pooled": summary}
         if has_truth(seq):
             entry["error_before"] = extrinsic_error(T0, seq.calibration.T_cam_lidar)

@@ -60,8 +60,8 @@ __all__ = [
     "LOSSES", "CalibSample", "RefineResult", "make_samples", "edge_sample", "pool_samples",
     "same_rig", "extrinsic_error",
     "axis_errors", "perturb", "pack_samples", "hausdorff_loss", "Objective",
-    "refine_extrinsics", "refusal_of", "CROP_MARGIN", "ROBUST", "PackedSamples",
-    "distance_transform",
+    "refine_extrinsics", "refusal_of", "RigRefinement", "refine_rig", "CROP_MARGIN",
+    "ROBUST", "PackedSamples", "distance_transform",
 ]
 
 
@@ -86,33 +86,6 @@ class RefineResult:
     tz_bound_m: float | None = None  # the bound on the move of t_z [m] (None: unbounded)
 
 
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 def refusal_of(res: RefineResult, refine: RefineParams) -> str | None:
     """Why a refinement result must not be used (None: it may), in words: its loss is
     above the start's, it moved further along a weak direction than ``weak_max`` allows,
@@ -133,6 +106,77 @@ def refusal_of(res: RefineResult, refine: RefineParams) -> str | None:
         return (f"it moves t_z by {100 * moved:.2f} cm, more than the "
                 f"{100 * res.tz_bound_m:.2f} cm that tz_sigmas = {refine.tz_sigmas:g} allows")
     return None
+
+
+@dataclass
+class RigRefinement:
+    """What :func:`refine_rig` returns: one rig's refinement and what it was made from."""
+
+    T_init: np.ndarray  # (4, 4) the start, T_cam_lidar
+    samples: list  # the CalibSamples refined on (each names its ``sequence``)
+    result: RefineResult | None  # None: no sample, so no refinement
+    params: RefineParams
+
+    @property
+    def T(self) -> np.ndarray:
+        """The refined T_cam_lidar, or the start when there was nothing to refine on."""
+        return self.T_init if self.result is None else self.result.T
+
+    @property
+    def refusal(self) -> str | None:
+        """:func:`refusal_of` the result (None: it may be used, or there is none)."""
+        return None if self.result is None else refusal_of(self.result, self.params)
+
+    def frames(self) -> dict[str, list[int]]:
+        """The frames the samples came from, per sequence name."""
+        used: dict[str, set[int]] = {}
+        for s in self.samples:
+            used.setdefault(s.sequence, set()).add(int(s.index))
+        return {k: sorted(v) for k, v in used.items()}
+
+
+def refine_rig(sequences, T_init, params: RefineParams | None = None, *, frames=None,
+               frames_per_sequence: int | None = None, select: str = "detector",
+               lidar=None) -> RigRefinement:
+    """Refine one rig's ``T_cam_lidar`` from ``T_init`` on labelled frames of its
+    sequences: samples (:func:`make_samples` for one sequence, :func:`pool_samples` for
+    several or with ``frames_per_sequence``), then :func:`refine_extrinsics` with the
+    first sequence's camera. What the ``calibrate`` command and the ablation run.
+
+    Parameters
+    ----------
+    sequences : a Sequence or folder, or several (one rig: their checks are the caller's,
+        :func:`same_rig`).
+    T_init : (4, 4) the start.
+    params : :class:`~smallobs_lite.params.RefineParams` (default: its defaults).
+    frames : frame numbers of a single sequence (None: all its labelled frames).
+    frames_per_sequence, select, lidar : as :func:`pool_samples`.
+
+    Returns a :class:`RigRefinement`; its ``result`` is None when no frame gave a sample.
+    Check its ``refusal`` before using ``T``.
+
+    Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
+    """
+    import os
+
+    from ..data import Sequence, as_sequences
+
+    one = isinstance(sequences, (Sequence, str, os.PathLike))
+    seqs = as_sequences([sequences] if one else sequences)
+    p = params if params is not None else RefineParams()
+    if frames is not None and frames_per_sequence is not None:
+        raise ValueError("frames and frames_per_sequence: give one of them")
+    if frames is not None and len(seqs) > 1:
+        raise ValueError("frames: several sequences are pooled; use frames_per_sequence")
+    if len(seqs) > 1 or frames_per_sequence is not None:
+        samples = pool_samples(seqs, frames_per_sequence=frames_per_sequence, select=select,
+                               T_init=T_init, params=p, lidar=lidar)
+    else:
+        samples = make_samples(seqs[0], frames=frames, select=select, T_init=T_init,
+                               params=p, lidar=lidar)
+    result = refine_extrinsics(samples, seqs[0].calibration, T_init, p) if samples else None
+    return RigRefinement(T_init=np.asarray(T_init, np.float64), samples=samples,
+                         result=result, params=p)
 
 
 def refine_extrinsics(samples, calib: Calibration, T_init=None,
