@@ -331,22 +331,13 @@ def _trim(samples, calib, T, trim_px: float):
 
 
 
-def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> RefineResult:
-    """One pass of :func:`refine_extrinsics` on checked samples."""
-    torch = import_torch()
-    batch, seed, schedule = p.batch, p.seed, p.schedule
-    lr_rot, lr_trans, max_iters, eval_every = p.lr_rot, p.lr_trans, p.max_iters, p.eval_every
-    K, width, height = _camera(calib)
-    t_start = time.perf_counter()
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    packed, edges = pack(good, width, height, getattr(calib, "distortion", None))
+def _bounds_of(packed, edges, calib, T0, p: RefineParams, flags: list):
+    """The observability at ``T0`` and the bounds it sets (weak directions, t_z, the trust
+    region), each bound named in ``flags``."""
     ob = observability(packed, calib, T0, min_shift_px=p.min_shift_px, edges=edges)
     how = "left free" if p.weak_max is None else \
         "kept at T_init" if p.weak_max == 0 else f"within {p.weak_max:g} steps of T_init"
     flags += [f"unobservable ({how}): {d}" for d in ob.unobservable]
-    scale = torch.as_tensor(ob.scale)
-    weak_all = torch.as_tensor(ob.weak)
     t0 = T0[:3, 3]
     # t_z of T = [R | nu] T0 is (R t0 + nu)_z: near xi = 0 its gradient in xi is g.
     sigma_tz = ob.sigma_of([0.0, 0.0, 1.0, t0[1], -t0[0], 0.0])
@@ -356,14 +347,32 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
                      f"T_init ({p.tz_sigmas:g} x its 1-sigma of {100 * sigma_tz:.2f} cm per "
                      "px)")
     bounds = Bounds(ob.weak, p.weak_max, ob.scale, tz_bound, t0, np.radians(p.max_rot_deg),
-                     p.max_trans_m)
+                    p.max_trans_m)
+    return ob, bounds, tz_bound
+
+
+def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> RefineResult:
+    """One pass of :func:`refine_extrinsics` on checked samples."""
+    torch = import_torch()
+    from ..geometry import xi_to_matrix_torch
+
+    batch, schedule = p.batch, p.schedule
+    lr_rot, lr_trans, max_iters, eval_every = p.lr_rot, p.lr_trans, p.max_iters, p.eval_every
+    K, width, height = _camera(calib)
+    t_start = time.perf_counter()
+    torch.manual_seed(p.seed)
+    rng = np.random.default_rng(p.seed)
+    packed, edges = pack(good, width, height, getattr(calib, "distortion", None))
+    ob, bounds, tz_bound = _bounds_of(packed, edges, calib, T0, p, flags)
+    scale = torch.as_tensor(ob.scale)
+    weak_all = torch.as_tensor(ob.weak)
     Kt = torch.as_tensor(K)
     T0t = torch.as_tensor(T0)
     nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([{"params": [omega], "lr": lr_rot},
                             {"params": [nu], "lr": lr_trans}])
-    from ..geometry import xi_to_matrix_torch
+    rot_group, trans_group = opt.param_groups
 
     def objective_at(xi, weights=None):
         val = obj(packed, Kt, xi_to_matrix_torch(xi) @ T0t, weights, edges)
@@ -386,9 +395,11 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
     switch = max_iters // 2 if schedule == "rotation-first" else 0
     patience = p.patience
     n = packed.n if packed is not None else 0
+    # The translation's step size once it moves: with schedule "rotation-first" it is held
+    # at 0 for the first phase, and halved with the rotation's when the loss stalls.
+    lr_trans_on = lr_trans
     for it in range(1, max_iters + 1):
-        opt.param_groups[1]["lr"] = 0.0 if it <= switch else opt.param_groups[1].get(
-            "lr_on", lr_trans)
+        trans_group["lr"] = 0.0 if it <= switch else lr_trans_on
         weights = None
         if batch is not None and batch < n:
             if len(order) < batch:
@@ -417,14 +428,13 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
             else:
                 since_best += eval_every
             if since_best >= patience:
-                opt.param_groups[0]["lr"] *= 0.5
-                g1 = opt.param_groups[1]
-                g1["lr_on"] = g1.get("lr_on", lr_trans) * 0.5
+                rot_group["lr"] *= 0.5
+                lr_trans_on *= 0.5
                 since_best = 0
-                if opt.param_groups[0]["lr"] < lr_rot * p.min_lr_factor:
+                if rot_group["lr"] < lr_rot * p.min_lr_factor:
                     if it <= switch:  # rotation phase done: start the joint phase
                         switch = it
-                        opt.param_groups[0]["lr"] = lr_rot * 0.25
+                        rot_group["lr"] = lr_rot * 0.25
                         continue
                     res.converged = True
                     break

@@ -76,9 +76,6 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
     Frames whose mask is empty give no obstacle sample; samples with fewer than
     ``min_points`` points are left out.
     """
-    from ..data.labels import obstacle_instances
-    from ..data.truth import instance_image
-    from ..geometry import project
     from ..params import MethodParams
     from ..pipeline import run_frame
     from .edges import edge_points
@@ -86,8 +83,6 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
     if select not in ("detector", "truth"):
         raise ValueError(f"select: expected 'detector' or 'truth', got {select!r}")
     p = resolve(RefineParams, params, overrides)
-    radius_px, min_points, pair, ambiguity_px = p.radius_px, p.min_points, p.pair, \
-        p.ambiguity_px
     method = MethodParams(lidar=resolve(LidarParams, lidar, {}))
     calib = seq.calibration
     if T_init is None:
@@ -95,7 +90,6 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             calib.T_cam_lidar
     out = []
     no_road = False
-    W, H = calib.width, calib.height
     for k in (seq.indices if frames is None else frames):
         if k not in seq.indices:
             raise ValueError(f"frames: {k} is not a frame of {seq.name}")
@@ -118,64 +112,79 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
                 out.append(e)
         if not mask.any():
             continue
-        if select == "truth":
-            from ..data.truth import frame_truth
-
-            lab, _, _ = frame_truth(seq, k)
-            chosen = lab[:, 0] >= 2
-        else:
-            chosen = result.obstacle_mask
-            if p.max_range_m is not None:
-                chosen = chosen & (np.linalg.norm(np.asarray(fr.points[:, :3], np.float64),
-                                                  axis=1) <= p.max_range_m)
-        pts = np.asarray(fr.points[chosen, :3], np.float64)
-        rings = np.asarray(fr.points[chosen, 4]).astype(np.int64)
-        pr = project(pts, calib, T_cam_lidar=T_init)
-        ij = np.clip(np.round(pr.uv).astype(np.int64), 0, [W - 1, H - 1]) if len(pts) else \
-            np.zeros((0, 2), np.int64)
-        dist = distance_transform(mask)
-        keep = pr.valid.copy()
-        if select == "detector" and len(pts):
-            keep &= dist[ij[:, 1], ij[:, 0]] <= radius_px
-        if pair == "union":
-            if keep.sum() >= min_points:
-                out.append(CalibSample(points=pts[keep], mask=mask, dt=dist, index=int(k),
-                                       rings=rings[keep]))
-            continue
-        if select == "truth":
-            # The synthetic per-point instance ids pair each point with its own obstacle.
-            inst_img = instance_image(seq, k)
-            inst_pts = lab[lab[:, 0] >= 2, 1].astype(np.int64)
-            for i in np.unique(inst_pts[keep]).tolist():
-                sel = keep & (inst_pts == i)
-                m = inst_img == i
-                if sel.sum() >= min_points and m.any():
-                    out.append(CalibSample(points=pts[sel], mask=m,
-                                           dt=distance_transform(m, CROP_MARGIN),
-                                           index=int(k), rings=rings[sel]))
-            continue
-        comp, n = obstacle_instances(mask)  # the metrics' instances (4-connectivity)
-        # Exact within CROP_MARGIN of each obstacle (all that is packed), and every point
-        # kept lies within radius_px < CROP_MARGIN of some obstacle.
-        dts = [distance_transform(comp == c, CROP_MARGIN) for c in range(1, n + 1)]
-        if len(pts):
-            d_all = np.stack([d[ij[:, 1], ij[:, 0]] for d in dts], axis=1)
-            order = np.argsort(d_all, axis=1)
-            nearest = order[:, 0]
-            d1 = d_all[np.arange(len(pts)), nearest]
-            d2 = d_all[np.arange(len(pts)), order[:, 1]] if n > 1 else np.full(len(pts),
-                                                                                np.inf)
-            # A point is paired only when one obstacle is clearly the nearest: with a
-            # coarse calibration off by ~15 px, two obstacles closer than that to each
-            # other cannot be told apart.
-            keep &= d2 - d1 >= ambiguity_px
-        for c in range(n):
-            sel = keep & (nearest == c) if len(pts) else keep
-            if sel.sum() >= min_points:
-                out.append(CalibSample(points=pts[sel], mask=comp == c + 1, dt=dts[c],
-                                       index=int(k), rings=rings[sel]))
+        out += _obstacle_samples(seq, int(k), fr, mask, result, select, T_init, p)
     for s in out:
         s.sequence = seq.name
+    return out
+
+
+def _obstacle_samples(seq, k: int, fr, mask, result, select: str, T_init,
+                      p: RefineParams) -> list[CalibSample]:
+    """One labelled frame's obstacle samples (:func:`make_samples`): its chosen points
+    near an annotated obstacle with ``T_init``, paired with their obstacle."""
+    from ..data.labels import obstacle_instances
+    from ..data.truth import instance_image
+    from ..geometry import project
+
+    calib = seq.calibration
+    W, H = calib.width, calib.height
+    if select == "truth":
+        from ..data.truth import frame_truth
+
+        lab, _, _ = frame_truth(seq, k)
+        chosen = lab[:, 0] >= 2
+    else:
+        chosen = result.obstacle_mask
+        if p.max_range_m is not None:
+            chosen = chosen & (np.linalg.norm(np.asarray(fr.points[:, :3], np.float64),
+                                              axis=1) <= p.max_range_m)
+    pts = np.asarray(fr.points[chosen, :3], np.float64)
+    rings = np.asarray(fr.points[chosen, 4]).astype(np.int64)
+    pr = project(pts, calib, T_cam_lidar=T_init)
+    ij = np.clip(np.round(pr.uv).astype(np.int64), 0, [W - 1, H - 1]) if len(pts) else \
+        np.zeros((0, 2), np.int64)
+    dist = distance_transform(mask)
+    keep = pr.valid.copy()
+    if select == "detector" and len(pts):
+        keep &= dist[ij[:, 1], ij[:, 0]] <= p.radius_px
+    if p.pair == "union":
+        if keep.sum() >= p.min_points:
+            return [CalibSample(points=pts[keep], mask=mask, dt=dist, index=k,
+                                rings=rings[keep])]
+        return []
+    out = []
+    if select == "truth":
+        # The synthetic per-point instance ids pair each point with its own obstacle.
+        inst_img = instance_image(seq, k)
+        inst_pts = lab[lab[:, 0] >= 2, 1].astype(np.int64)
+        for i in np.unique(inst_pts[keep]).tolist():
+            sel = keep & (inst_pts == i)
+            m = inst_img == i
+            if sel.sum() >= p.min_points and m.any():
+                out.append(CalibSample(points=pts[sel], mask=m,
+                                       dt=distance_transform(m, CROP_MARGIN),
+                                       index=k, rings=rings[sel]))
+        return out
+    comp, n = obstacle_instances(mask)  # the metrics' instances (4-connectivity)
+    # Exact within CROP_MARGIN of each obstacle (all that is packed), and every point
+    # kept lies within radius_px < CROP_MARGIN of some obstacle.
+    dts = [distance_transform(comp == c, CROP_MARGIN) for c in range(1, n + 1)]
+    if len(pts):
+        d_all = np.stack([d[ij[:, 1], ij[:, 0]] for d in dts], axis=1)
+        order = np.argsort(d_all, axis=1)
+        nearest = order[:, 0]
+        d1 = d_all[np.arange(len(pts)), nearest]
+        d2 = d_all[np.arange(len(pts)), order[:, 1]] if n > 1 else np.full(len(pts),
+                                                                            np.inf)
+        # A point is paired only when one obstacle is clearly the nearest: with a
+        # coarse calibration off by ~15 px, two obstacles closer than that to each
+        # other cannot be told apart.
+        keep &= d2 - d1 >= p.ambiguity_px
+    for c in range(n):
+        sel = keep & (nearest == c) if len(pts) else keep
+        if sel.sum() >= p.min_points:
+            out.append(CalibSample(points=pts[sel], mask=comp == c + 1, dt=dts[c],
+                                   index=k, rings=rings[sel]))
     return out
 
 
