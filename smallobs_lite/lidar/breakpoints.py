@@ -164,7 +164,8 @@ def ring_scan(points, params: LidarParams | None = None, **overrides) -> RingSca
         With it, a breakpoint whose previous return is a breakpoint of opposite sign and
         lies on the same surface (range within ``d_th``) is cleared. The paper does not say
         how it handled this; chapter 02 shows both.
-    engine : ``"numpy"`` — the vectorised code below, the one to read; ``"numba"`` — the
+    engine : ``"numpy"`` — the vectorised code below (the rule itself is
+        ``_breakpoint_rule``, the part to read); ``"numba"`` — the
         same rule compiled (:mod:`smallobs_lite.lidar.ring_kernel`), identical flags, ~2x
         faster, but 2-4 s to load once per process; ``"auto"`` — numba when it
         imports. The default (LidarParams.engine) is numpy.
@@ -179,26 +180,11 @@ def ring_scan(points, params: LidarParams | None = None, **overrides) -> RingSca
     """
     prm = resolve(LidarParams, params, overrides)
     d_th, theta_deg, gap_factor, suppress_echoes = prm.scan_key()
-    engine = prm.engine
     P = np.asarray(points)
     if P.ndim != 2 or P.shape[1] != 5:
         raise ValueError(f"points: expected shape (N, 5) x,y,z,intensity,ring, got {P.shape}")
-    n = P.shape[0]
-    # float32 geometry: ranges to 100 m keep ~10 um resolution, and the trigonometry and
-    # sorting run on half the memory. The prediction itself is computed in float64.
-    x, y, z = (np.ascontiguousarray(P[:, i], dtype=np.float32) for i in range(3))
-    ring_all = np.asarray(P[:, 4], dtype=np.float32)
-    rng_all = _range32(x, y, z)
-    ok = np.isfinite(rng_all) & np.isfinite(ring_all) & (rng_all > 0)
-    if ok.all():
-        idx = None  # every row is valid: positions index the rows directly
-        ring = ring_all.astype(np.int64)
-        az32 = np.arctan2(y, x)
-    else:
-        idx = np.flatnonzero(ok)
-        ring = ring_all[idx].astype(np.int64)
-        az32 = np.arctan2(y[idx], x[idx])
-    if engine != "numpy":
+    rng_all, idx, ring, az32 = _valid_returns(P)
+    if prm.engine != "numpy":
         from . import ring_kernel
 
         if ring_kernel.available():
@@ -208,9 +194,39 @@ def ring_scan(points, params: LidarParams | None = None, **overrides) -> RingSca
                 idx, ring, az, d, G, G_raw, evaluated, start, end, theta = out
                 return RingScan(index=idx, ring=ring, azimuth=az, range=d, G=G, G_raw=G_raw,
                                 evaluated=evaluated, ring_ids=ring[start], start=start,
-                                end=end, theta=theta, n_points=n, key=prm.scan_key())
-        elif engine == "numba":
+                                end=end, theta=theta, n_points=P.shape[0],
+                                key=prm.scan_key())
+        elif prm.engine == "numba":
             raise ImportError("engine='numba': numba is not installed (pip install numba)")
+    idx, ring, az, start, end, theta = _ring_order(ring, az32, idx, theta_deg)
+    d = rng_all.take(idx).astype(np.float64)
+    G, G_raw, evaluated = _breakpoint_rule(az, d, start, end, theta, d_th, gap_factor,
+                                           suppress_echoes)
+    return RingScan(index=idx, ring=ring, azimuth=az, range=d, G=G, G_raw=G_raw,
+                    evaluated=evaluated, ring_ids=ring[start],
+                    start=start.astype(np.int64), end=end, theta=float(theta),
+                    n_points=P.shape[0], key=prm.scan_key())
+
+
+def _valid_returns(P: np.ndarray):
+    """Range [m] of every row (float32), and the rows with a finite ring and a positive
+    finite range: their positions (None: all rows are), rings and azimuths [rad]."""
+    # float32 geometry: ranges to 100 m keep ~10 um resolution, and the trigonometry and
+    # sorting run on half the memory. The prediction itself is computed in float64.
+    x, y, z = (np.ascontiguousarray(P[:, i], dtype=np.float32) for i in range(3))
+    ring_all = np.asarray(P[:, 4], dtype=np.float32)
+    rng_all = _range32(x, y, z)
+    ok = np.isfinite(rng_all) & np.isfinite(ring_all) & (rng_all > 0)
+    if ok.all():
+        return rng_all, None, ring_all.astype(np.int64), np.arctan2(y, x)
+    idx = np.flatnonzero(ok)
+    return rng_all, idx, ring_all[idx].astype(np.int64), np.arctan2(y[idx], x[idx])
+
+
+def _ring_order(ring, az32, idx, theta_deg):
+    """The returns sorted by (ring, azimuth), duplicates dropped: their row positions,
+    rings, azimuths [rad, float64], each ring's ``start:end`` and the azimuth step
+    theta [rad] (measured when ``theta_deg`` is None)."""
     # Sort by (ring, azimuth): a stable radix sort of the (small) ring ids, then a stable
     # run-aware sort of ring * 8 + azimuth + pi (the azimuth term is < 8), which is linear
     # time for scans in the sensor's firing order and ~15x faster than lexsort. Ring ids
@@ -245,10 +261,15 @@ def ring_scan(points, params: LidarParams | None = None, **overrides) -> RingSca
         if dup.any():
             keep = ~dup
             idx, ring, az = idx[keep], ring[keep], az[keep]
-            m = idx.size
             start, end = _ring_bounds(ring)
-    d = rng_all.take(idx).astype(np.float64)
-    ring_ids = ring[start]
+    return idx, ring, az, start, end, theta
+
+
+def _breakpoint_rule(az, d, start, end, theta, d_th, gap_factor, suppress_echoes):
+    """The paper's rule on ring-ordered returns (azimuth [rad] and range [m], rings at
+    ``start:end``): each range against the one predicted from its two predecessors,
+    G = +1 / -1 beyond ``d_th``. Returns G, G before echo suppression, and which
+    returns were evaluated."""
     length = end - start
     # Circular neighbours inside each ring: values at the previous position are a shifted
     # copy with the ring starts patched, several times cheaper than a gather through an
@@ -280,15 +301,11 @@ def ring_scan(points, params: LidarParams | None = None, **overrides) -> RingSca
     G_raw = (dev >= d_th).view(np.int8) - (dev <= -d_th).view(np.int8)
     G_raw *= evaluated
     G = G_raw.copy()
-    if suppress_echoes and m:
+    if suppress_echoes and d.size:
         step = np.abs(np.subtract(d, d1, out=d2), out=d2)
         echo = (G_raw != 0) & (_shifted(G_raw, start, last) == -G_raw) & (step < d_th)
         G[echo] = 0
-    return RingScan(index=idx, ring=ring, azimuth=az, range=d, G=G, G_raw=G_raw,
-                    evaluated=evaluated, ring_ids=ring_ids,
-                    start=start.astype(np.int64), end=end, theta=float(theta), n_points=n,
-                    key=prm.scan_key())
-
+    return G, G_raw, evaluated
 
 def scan_for(points, params: LidarParams, rs: RingScan | None = None) -> RingScan:
     """``rs`` when it was made with ``params``' breakpoint fields, else a new ring scan.
