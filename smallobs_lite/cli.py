@@ -142,12 +142,9 @@ def _calibration_sequences(paths: list[str]):
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    import json
     from pathlib import Path
 
-    from .data.truth import has_truth
-    from .extrinsics.observability import XI_NAMES
-    from .extrinsics.refine import axis_errors, refine_rig, same_rig
+    from .extrinsics.refine import refine_rig, same_rig
 
     seqs = _calibration_sequences(args.sequence)
     if args.frames_per_sequence is not None and args.frames_per_sequence < 1:
@@ -185,10 +182,37 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         raise ValueError(f"{where}: no frame with labelled obstacles and LiDAR obstacle "
                          "points near them")
     obst = [s for s in samples if s.kind == "obstacle"]
-    edges = [s for s in samples if s.kind == "edge"]
     name = seq.name if len(seqs) == 1 else f"{len(seqs)} sequences pooled ({seqs[0].name} ...)"
+    _print_refinement(rig, name, seq, args.select, method)
+    if rig.refusal:
+        print(f"refused    {rig.refusal}; nothing written", file=sys.stderr)
+        return 1
+    if out is not None:
+        from .data.camera import Calibration
+
+        Calibration(K=c.K, T_cam_lidar=res.T, width=c.width, height=c.height,
+                    distortion=c.distortion, T_cam_lidar_coarse=T0,
+                    source=f"Hausdorff refinement of {name} ({refine.loss}, edge "
+                           f"{refine.edge:g}, {len(obst)} obstacles); T_cam_lidar_coarse = "
+                           "the start").save(out)
+        print(f"wrote      {out}")
+    return 0
+
+
+def _print_refinement(rig, name: str, seq, select: str, method) -> None:
+    """calibrate's report: the samples, what they observe, the loss, the errors per axis
+    where the truth is known, the flags and the parameters."""
+    import json
+
+    from .data.truth import has_truth
+    from .extrinsics.observability import XI_NAMES
+    from .extrinsics.refine import axis_errors
+
+    samples, res, refine, T0 = rig.samples, rig.result, rig.params, rig.T_init
+    obst = [s for s in samples if s.kind == "obstacle"]
+    edges = [s for s in samples if s.kind == "edge"]
     print(f"sequence   {name}: {len({(s.sequence, s.index) for s in samples})} frames, "
-          f"{len(obst)} obstacles, {sum(len(s.points) for s in obst)} points ({args.select})"
+          f"{len(obst)} obstacles, {sum(len(s.points) for s in obst)} points ({select})"
           + (f", {sum(len(s.points) for s in edges)} road-edge points" if edges else ""))
     ob = res.observability
     print("observe    largest point shift [px] per 0.1 deg / 2 cm step along each singular "
@@ -209,7 +233,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
             + ("none" if refine.weak_max is None else f"{refine.weak_max:g}") + ")")
     if has_truth(seq):
         for label, T in (("start", T0), ("refined", res.T)):
-            ax = axis_errors(T, c.T_cam_lidar)
+            ax = axis_errors(T, seq.calibration.T_cam_lidar)
             print(f"{label:<10} error per axis (synthetic: true extrinsics known): pitch "
                   f"{ax[0]:.3f} yaw {ax[1]:.3f} roll {ax[2]:.3f} deg; x {ax[3]:.2f} "
                   f"y {ax[4]:.2f} z {ax[5]:.2f} cm")
@@ -217,19 +241,6 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"note       {f}")
     print("params     " + json.dumps({"refine": refine.to_dict(),
                                       "lidar": method.lidar.to_dict()}))
-    if rig.refusal:
-        print(f"refused    {rig.refusal}; nothing written", file=sys.stderr)
-        return 1
-    if out is not None:
-        from .data.camera import Calibration
-
-        Calibration(K=c.K, T_cam_lidar=res.T, width=c.width, height=c.height,
-                    distortion=c.distortion, T_cam_lidar_coarse=T0,
-                    source=f"Hausdorff refinement of {name} ({refine.loss}, edge "
-                           f"{refine.edge:g}, {len(obst)} obstacles); T_cam_lidar_coarse = "
-                           "the start").save(out)
-        print(f"wrote      {out}")
-    return 0
 
 
 def _add_calibrate(sub) -> None:

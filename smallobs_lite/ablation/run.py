@@ -426,10 +426,49 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
     """
     from ..data import load_sequence, load_split
     from ..files import atomic_write_bytes
-    from ..segmenter.model import widen_first_conv
-    from ..segmenter.train import train_segmenter
 
     s = settings or AblationSettings()
+    _check_settings(s)
+    root = Path(data_root).expanduser().resolve()
+    out = None if out is None else Path(out).expanduser().resolve()
+    t_start = time.perf_counter()
+    # Which code made the run, read when it starts: files edited while it runs are not it.
+    code = _code_version()
+    splits = {sp: _limit([load_sequence(p) for p in load_split(root, sp)], s.max_frames)
+              for sp in ("train", "val", "test")}
+    for sp, seqs in splits.items():
+        if not seqs:
+            raise ValueError(f"{root / sp}: the {sp} split has no sequences")
+    timing = {}
+    t = time.perf_counter()
+    every = [q for v in splits.values() for q in v]
+    if s.calibration == "pooled":
+        refined = refine_pooled_extrinsics(splits["train"], every, s.calib_frames, s.refine,
+                                           s.method.lidar)
+    else:
+        refined = refine_split_extrinsics(every, s.calib_frames, s.refine, s.method.lidar,
+                                          progress=progress)
+    timing["refine_extrinsics_s"] = time.perf_counter() - t
+    truth = _test_truth(splits["test"], refined, s, root)
+    run = _Runner(s, splits, refined, truth, timing, out, progress)
+    results = {name: run.config(name) for name in s.configs}
+    timing["total_s"] = time.perf_counter() - t_start
+    record = {
+        "settings": s.to_dict(),
+        "data": str(root), "test_frames_scored": len(truth), "instances": run.instances,
+        "extrinsics": refined, "results": results, "timing": timing,
+        "machine": {"python": platform.python_version(), "platform": platform.platform()},
+        "code": code,
+    }
+    if out is not None:
+        atomic_write_bytes(out / "ablation.json",
+                           (json.dumps(record, indent=1, default=float) + "\n").encode())
+        atomic_write_bytes(out / "ablation.md", format_tables(record).encode())
+    return record
+
+
+def _check_settings(s: AblationSettings) -> None:
+    """Refuse settings that cannot run, naming the field (as its CLI flag)."""
     unknown = [c for c in s.configs if c not in CONFIGS]
     if unknown:
         raise ValueError(f"configs: unknown {unknown} (choose from {', '.join(CONFIGS)})")
@@ -455,112 +494,102 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
         raise ValueError(f"checkpoints: {bad} are not configurations with the geometric "
                          "detector (a checkpoint must rebuild its own inputs); those of "
                          "the run's configurations that are listed are saved")
-    root = Path(data_root).expanduser().resolve()
-    out = None if out is None else Path(out).expanduser().resolve()
-    t_start = time.perf_counter()
-    # Which code made the run, read when it starts: files edited while it runs are not it.
-    code = _code_version()
-    splits = {sp: _limit([load_sequence(p) for p in load_split(root, sp)], s.max_frames)
-              for sp in ("train", "val", "test")}
-    for sp, seqs in splits.items():
-        if not seqs:
-            raise ValueError(f"{root / sp}: the {sp} split has no sequences")
-    timing = {}
-    t = time.perf_counter()
-    every = [q for v in splits.values() for q in v]
-    if s.calibration == "pooled":
-        refined = refine_pooled_extrinsics(splits["train"], every, s.calib_frames, s.refine,
-                                           s.method.lidar)
-    else:
-        refined = refine_split_extrinsics(every, s.calib_frames, s.refine, s.method.lidar,
-                                          progress=progress)
-    timing["refine_extrinsics_s"] = time.perf_counter() - t
-    truth = {}
-    for seq in splits["test"]:
-        skip = set(refined[seq.name]["frames"])
-        for k in _labelled(seq):
-            if k not in skip:
-                truth[(seq.name, int(k))] = None
-    if not truth:
+
+
+def _test_truth(test, refined: dict, s: AblationSettings, root: Path) -> dict:
+    """``{(sequence, frame): (label, instance metadata)}`` of every labelled test frame
+    that did not refine the extrinsics."""
+    keys = [(seq, k) for seq in test for k in _labelled(seq)
+            if k not in refined[seq.name]["frames"]]
+    if not keys:
         raise ValueError(f"{root / 'test'}: no labelled test frame left after the "
                          f"{s.calib_frames} calibration frames of each sequence"
                          if s.calibration == "per-sequence" else
                          f"{root / 'test'}: no labelled test frame")
-    covered = reference_coverage(splits["test"], truth, s.method, refined)
-    reach = s.method.lidar.max_range
-    for seq in splits["test"]:
-        for k in _labelled(seq):
-            if (seq.name, int(k)) in truth:
-                label = seq.read_frame(k).label
-                truth[(seq.name, int(k))] = (label, instance_meta(
-                    seq, k, label, covered[(seq.name, int(k))], reach))
-    cache: dict = {}
-    results: dict = {}
-    instances: list = []
-    bases: dict = {}
+    covered = reference_coverage(test, {(q.name, k) for q, k in keys}, s.method, refined)
+    truth = {}
+    for seq, k in keys:
+        label = seq.read_frame(k).label
+        truth[(seq.name, k)] = (label, instance_meta(seq, k, label, covered[(seq.name, k)],
+                                                     s.method.lidar.max_range))
+    return truth
 
-    def base_model(seed: int):
+
+class _Runner:
+    """Trains and scores the configurations of one ablation run, sharing what they can:
+    the inputs built (``cache``) and each seed's RGB base network."""
+
+    def __init__(self, s: AblationSettings, splits: dict, refined: dict, truth: dict,
+                 timing: dict, out: Path | None, progress: bool):
+        self.s, self.splits, self.refined, self.truth = s, splits, refined, truth
+        self.timing, self.out, self.progress = timing, out, progress
+        self.cache: dict = {}
+        self.bases: dict = {}
+        self.instances: list = []
+
+    def base_model(self, seed: int):
         """The seed's RGB network (trained once, shared by every row of that seed)."""
-        if seed not in bases:
-            if "rgb-sets" not in cache:
-                cache["rgb-sets"] = {sp: config_inputs(CONFIGS["rgb"], q, s, refined, cache,
-                                                validation=sp == "val")
-                                     for sp, q in splits.items() if sp != "test"}
-            rgb = cache["rgb-sets"]
-            model, hist = train_segmenter(rgb["train"], rgb["val"], s.base, seed=seed,
-                                          progress=progress)
-            bases[seed] = (model, hist)
-            timing[f"base_seed{seed}_s"] = hist["seconds"]
-        return bases[seed]
+        from ..segmenter.train import train_segmenter
 
-    for name in s.configs:
+        if seed not in self.bases:
+            if "rgb-sets" not in self.cache:
+                self.cache["rgb-sets"] = {
+                    sp: config_inputs(CONFIGS["rgb"], q, self.s, self.refined, self.cache,
+                                      validation=sp == "val")
+                    for sp, q in self.splits.items() if sp != "test"}
+            rgb = self.cache["rgb-sets"]
+            model, hist = train_segmenter(rgb["train"], rgb["val"], self.s.base, seed=seed,
+                                          progress=self.progress)
+            self.bases[seed] = (model, hist)
+            self.timing[f"base_seed{seed}_s"] = hist["seconds"]
+        return self.bases[seed]
+
+    def config(self, name: str) -> dict:
+        """One configuration's runs, one per seed, and their summary."""
+        s = self.s
         t = time.perf_counter()
-        sets = {sp: config_inputs(CONFIGS[name], seqs, s, refined, cache, validation=sp == "val")
-                for sp, seqs in splits.items()}
+        sets = {sp: config_inputs(CONFIGS[name], seqs, s, self.refined, self.cache,
+                                  validation=sp == "val")
+                for sp, seqs in self.splits.items()}
         t_build = time.perf_counter() - t
-        runs = []
         table1 = {c for _, c in TABLES["Table 1 (inputs)"]}
         n_seeds = max(int(s.seeds), int(s.table1_seeds or 0)) if name in table1 \
             else int(s.seeds)
-        for seed in range(n_seeds):
-            init, base_hist = base_model(seed) if s.base is not None else (None, None)
-            if init is not None and sets["train"].x.shape[1] == 4:
-                init = widen_first_conv(init, "zero")
-            model, hist = train_segmenter(sets["train"], sets["val"], s.train, seed=seed,
-                                          progress=progress, init_model=init)
-            if base_hist is not None:
-                hist["base"] = base_hist
-            point = _point_of(model, hist, sets["val"], s.train)
-            r = _score(model, sets["test"], truth, s.train.threads, point)
-            if out is not None and seed == 0 and name in s.checkpoints:
-                _save_reference(Path(out), name, model, sets["train"], hist, s, refined)
-            inst = r.pop("instance_records")
-            instances = instances or inst  # the same frames and labels for every row
-            r.update({"seed": seed, "best_iteration": hist["best_iteration"],
-                      "train_seconds": hist["seconds"]})
-            runs.append(r)
-        results[name] = {"config": CONFIGS[name], "build_seconds": t_build, "runs": runs,
-                         "params": config_params(CONFIGS[name], s.method).to_dict(),
-                         **_summary(runs)}
-        if progress:
-            print(f"{name:<14} IDR {results[name]['idr']['mean']:.3f} ± "
-                  f"{results[name]['idr']['std']:.3f}  iFDR {results[name]['ifdr']['mean']:.3f}"
+        runs = [self._seed(name, sets, seed) for seed in range(n_seeds)]
+        result = {"config": CONFIGS[name], "build_seconds": t_build, "runs": runs,
+                  "params": config_params(CONFIGS[name], s.method).to_dict(),
+                  **_summary(runs)}
+        if self.progress:
+            print(f"{name:<14} IDR {result['idr']['mean']:.3f} ± "
+                  f"{result['idr']['std']:.3f}  iFDR {result['ifdr']['mean']:.3f}"
                   f"  ({t_build:.0f} s inputs, "
                   f"{sum(r['train_seconds'] for r in runs):.0f} s training)", flush=True)
-    timing["total_s"] = time.perf_counter() - t_start
-    record = {
-        "settings": s.to_dict(),
-        "data": str(root), "test_frames_scored": len(truth), "instances": instances,
-        "extrinsics": refined, "results": results, "timing": timing,
-        "machine": {"python": platform.python_version(), "platform": platform.platform()},
-        "code": code,
-    }
-    if out is not None:
-        out = Path(out).expanduser().resolve()
-        atomic_write_bytes(out / "ablation.json",
-                           (json.dumps(record, indent=1, default=float) + "\n").encode())
-        atomic_write_bytes(out / "ablation.md", format_tables(record).encode())
-    return record
+        return result
+
+    def _seed(self, name: str, sets: dict, seed: int) -> dict:
+        """Train one seed's network of ``name`` (fine-tuned from the seed's base network
+        when the settings have one), choose its operating point on validation, score it
+        on test."""
+        from ..segmenter.model import widen_first_conv
+        from ..segmenter.train import train_segmenter
+
+        s = self.s
+        init, base_hist = self.base_model(seed) if s.base is not None else (None, None)
+        if init is not None and sets["train"].x.shape[1] == 4:
+            init = widen_first_conv(init, "zero")
+        model, hist = train_segmenter(sets["train"], sets["val"], s.train, seed=seed,
+                                      progress=self.progress, init_model=init)
+        if base_hist is not None:
+            hist["base"] = base_hist
+        point = _point_of(model, hist, sets["val"], s.train)
+        r = _score(model, sets["test"], self.truth, s.train.threads, point)
+        if self.out is not None and seed == 0 and name in s.checkpoints:
+            _save_reference(self.out, name, model, sets["train"], hist, s, self.refined)
+        inst = r.pop("instance_records")
+        self.instances = self.instances or inst  # the same frames and labels for every row
+        r.update({"seed": seed, "best_iteration": hist["best_iteration"],
+                  "train_seconds": hist["seconds"]})
+        return r
 
 
 def _code_version() -> str:

@@ -351,6 +351,26 @@ def _bounds_of(packed, edges, calib, T0, p: RefineParams, flags: list):
     return ob, bounds, tz_bound
 
 
+class _Minibatches:
+    """Sample weights of each step: None (every sample) unless ``batch`` is smaller than
+    the ``n`` samples; then 1 on ``batch`` of them, drawn without replacement from a
+    shuffled order that is redrawn when it runs short."""
+
+    def __init__(self, n: int, batch: int | None, rng: np.random.Generator):
+        self.n, self.batch, self.rng = n, batch, rng
+        self.order: list[int] = []
+
+    def next(self):
+        if self.batch is None or self.batch >= self.n:
+            return None
+        torch = import_torch()
+        if len(self.order) < self.batch:
+            self.order = list(self.rng.permutation(self.n))
+        weights = torch.zeros(self.n, dtype=torch.float64)
+        weights[[self.order.pop() for _ in range(self.batch)]] = 1.0
+        return weights
+
+
 def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> RefineResult:
     """One pass of :func:`refine_extrinsics` on checked samples."""
     torch = import_torch()
@@ -391,22 +411,15 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
                        weak_steps=np.zeros(ob.weak.shape[1]))
     best_loss, best_xi = init_loss, np.zeros(6)
     since_best = 0
-    order: list[int] = []
+    minibatches = _Minibatches(packed.n if packed is not None else 0, batch, rng)
     switch = max_iters // 2 if schedule == "rotation-first" else 0
     patience = p.patience
-    n = packed.n if packed is not None else 0
     # The translation's step size once it moves: with schedule "rotation-first" it is held
     # at 0 for the first phase, and halved with the rotation's when the loss stalls.
     lr_trans_on = lr_trans
     for it in range(1, max_iters + 1):
         trans_group["lr"] = 0.0 if it <= switch else lr_trans_on
-        weights = None
-        if batch is not None and batch < n:
-            if len(order) < batch:
-                order = list(rng.permutation(n))
-            weights = torch.zeros(n, dtype=torch.float64)
-            weights[[order.pop() for _ in range(batch)]] = 1.0
-        batch_loss = objective_at(torch.cat([nu, omega]), weights)
+        batch_loss = objective_at(torch.cat([nu, omega]), minibatches.next())
         opt.zero_grad()
         batch_loss.backward()
         if not (torch.isfinite(nu.grad).all() and torch.isfinite(omega.grad).all()):
