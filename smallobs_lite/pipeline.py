@@ -23,7 +23,7 @@ import numpy as np
 from .data.camera import Calibration
 from .data.truth import true_pose
 from .lidar.breakpoints import RingScan, ring_scan
-from .lidar.road import ROAD_METHODS, ground_plane, plane_needed, road_mask
+from .lidar.road import ROAD_METHODS, isolate_road, plane_needed
 from .lidar.segments import Segments, mask_segments, obstacle_segments
 from .maps.confidence import confidence_map
 from .maps.temporal import PROPAGATORS
@@ -214,18 +214,16 @@ def run_frame(frame, calib: Calibration | None = None, params: MethodParams | No
     t0 = time.perf_counter()
     if detector is None:
         rs = ring_scan(P, lp)
-        t1 = time.perf_counter()
-        plane = ground_plane(P, lp) if plane_needed(lp) else None  # None: refused/unused
-        t2 = time.perf_counter()
+        t["breakpoints"] = (time.perf_counter() - t0) * 1e3
         cam = calib if calib is None or T_cam_lidar is None else \
             calib.with_extrinsics(T_cam_lidar)
-        road = road_mask(P, lp, rs=rs, plane=plane, label=label, calib=cam)
+        # plane None: refused, or not needed by this road method and height gate
+        plane, road = isolate_road(P, lp, rs=rs, label=label, calib=cam, timings=t)
         t3 = time.perf_counter()
         seg = obstacle_segments(P, lp, rs=rs, road=road, plane=plane)
         t4 = time.perf_counter()
         mask = seg.mask
-        t.update(breakpoints=(t1 - t0) * 1e3, plane=(t2 - t1) * 1e3, road=(t3 - t2) * 1e3,
-                 segments=(t4 - t3) * 1e3)
+        t["segments"] = (t4 - t3) * 1e3
     else:
         plane = road = None
         mask = np.asarray(detector(P), dtype=bool)

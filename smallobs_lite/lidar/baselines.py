@@ -17,7 +17,7 @@ import numpy as np
 from ..optional import check_threads, import_torch, torch_threads
 from ..params import BaselineParams, LidarParams, resolve
 from .breakpoints import ring_scan
-from .road import fit_plane_ransac, ground_plane, road_mask
+from .road import fit_plane_ransac, isolate_road
 
 __all__ = [
     "ransac_obstacles",
@@ -59,9 +59,7 @@ def ransac_obstacles(points, params: LidarParams | None = None, *,
     max_height = np.inf if prm.max_height is None else prm.max_height
     P = np.asarray(points)
     out = np.zeros(P.shape[0], bool)
-    rs = ring_scan(P, prm)
-    plane = ground_plane(P, prm)
-    on_road = road_mask(P, prm, rs=rs, label=label, calib=calib, plane=plane)
+    _, on_road = isolate_road(P, prm, rs=ring_scan(P, prm), label=label, calib=calib)
     xyz = np.asarray(P[:, :3], dtype=np.float64)
     fin = np.all(np.isfinite(xyz), axis=1)
     cand = on_road & fin & (np.linalg.norm(np.where(fin[:, None], xyz, 0), axis=1) <= max_range)

@@ -20,7 +20,7 @@ from ..params import ROAD_METHODS, LidarParams, resolve
 from .breakpoints import RingScan, scan_for
 from .segments import small_segment_positions
 
-__all__ = ["ROAD_METHODS", "RoadMethod", "register_road_method", "plane_needed",
+__all__ = ["ROAD_METHODS", "RoadMethod", "register_road_method", "plane_needed", "isolate_road",
            "RANSAC_SUBSAMPLE", "fit_plane_ransac", "plane_tilt_deg", "check_ground_plane",
            "ground_plane", "plane_candidates", "MIN_PLANE_POINTS", "road_mask"]
 
@@ -424,6 +424,29 @@ def plane_needed(params: LidarParams) -> bool:
     """Whether the stage uses the ground plane: for the height gate (``max_height``) or
     for a road method that needs it."""
     return params.max_height is not None or ROAD_METHODS[params.road].needs_plane
+
+
+def isolate_road(points, params: LidarParams, *, rs: RingScan | None = None,
+                 label: np.ndarray | None = None, calib=None,
+                 timings: dict | None = None) -> tuple[np.ndarray | None, np.ndarray]:
+    """The road isolation stage as :func:`smallobs_lite.pipeline.run_frame` runs it: the
+    ground plane where :func:`plane_needed` (None otherwise, or when refused), then
+    :func:`road_mask` with it. What every detector that needs the road calls.
+
+    Returns ``(plane, road)``: the (4,) plane or None, and the (N,) bool road mask.
+    ``timings``, when given, receives ``plane`` and ``road`` [ms].
+
+    Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    plane = ground_plane(points, params) if plane_needed(params) else None
+    t1 = time.perf_counter()
+    road = road_mask(points, params, rs=rs, plane=plane, label=label, calib=calib)
+    if timings is not None:
+        timings.update(plane=(t1 - t0) * 1e3, road=(time.perf_counter() - t1) * 1e3)
+    return plane, road
 
 
 def road_mask(points, params: LidarParams | None = None, *, plane, rs: RingScan | None = None,
