@@ -15,7 +15,7 @@ import numpy as np
 
 from .data.sequence import SPLITS
 from .maps.temporal import PROPAGATORS
-from .params import MethodParams, RefineParams, TrainParams
+from .params import OBSERVE_STEP, MethodParams, RefineParams, TrainParams
 from .segmenter.inputs import INPUTS
 
 __all__ = ["main", "build_parser"]
@@ -215,7 +215,7 @@ def _print_refinement(rig, name: str, seq, select: str, method) -> None:
           f"{len(obst)} obstacles, {sum(len(s.points) for s in obst)} points ({select})"
           + (f", {sum(len(s.points) for s in edges)} road-edge points" if edges else ""))
     ob = res.observability
-    print("observe    largest point shift [px] per 0.1 deg / 2 cm step along each singular "
+    print(f"observe    largest point shift [px] per {OBSERVE_STEP} step along each singular "
           f"direction (weak below {refine.min_shift_px:g} px): "
           + " ".join(f"{v:.2f}" for v in ob.shifts))
     print("sigma      1-sigma per px of noise: " + ", ".join(
@@ -255,7 +255,7 @@ def _add_calibrate(sub) -> None:
                     "frames taken from each sequence, evenly spaced (default: all)")
     sp.add_argument("--edge", type=float, default=None, help="weight of the road-edge term "
                     f"(default {RefineParams().edge:g}; 0: the paper's loss alone)")
-    sp.add_argument("--weak-max", default=None, help="at most this many 0.1 deg / 2 cm steps "
+    sp.add_argument("--weak-max", default=None, help=f"at most this many {OBSERVE_STEP} steps "
                     "along each weak direction, or 'none' (default "
                     f"{RefineParams().weak_max})")
     sp.add_argument("--prior", type=float, default=None, help="weight of the pull towards "

@@ -59,6 +59,12 @@ ROAD_METHODS: dict = {}
 #: AZIMUTH_STEP_FALLBACK_DEG (a VLP-16 at 10 Hz) when a scan has none.
 AZIMUTH_STEP_MAX_DEG = 1.0
 AZIMUTH_STEP_FALLBACK_DEG = 0.2
+#: The extrinsics' tolerance step (chapter 05's accuracy target): the observability
+#: analysis scales the correction so that one unit is this much rotation or translation,
+#: and ``RefineParams.min_shift_px`` and ``weak_max`` count in these steps.
+OBSERVE_STEP_DEG = 0.1
+OBSERVE_STEP_CM = 2.0
+OBSERVE_STEP = f"{OBSERVE_STEP_DEG:g} deg / {OBSERVE_STEP_CM:g} cm"
 #: Engines of :func:`smallobs_lite.lidar.breakpoints.ring_scan`.
 ENGINES = ("auto", "numpy", "numba")
 #: Per-sample reductions of the Hausdorff loss.
@@ -383,13 +389,13 @@ class RefineParams(Params):
     max_rot_deg: float = _f(5.0, "deg", "trust region of the rotation correction")
     max_trans_m: float = _f(0.3, "m", "trust region of the translation correction")
     min_shift_px: float = _f(0.5, "px", "directions moving no point by this much per "
-                             "0.1 deg / 2 cm step are reported weak (unobservable)")
+                             f"{OBSERVE_STEP} step are reported weak (unobservable)")
     # 5 steps = 10 cm / 0.5 deg: how far a coarse calibration may be off along a direction
     # the data cannot see (the accuracy bench starts up to 10 cm away). 1 step kept the
     # truth out of reach from such starts (held-out reprojection p90 3.25 px against 2.73;
     # tests/bench/calibration_accuracy.py, chapter 05, "Going further").
     weak_max: float | None = _f(5.0, "steps", "the correction moves at most this many "
-                                "0.1 deg / 2 cm steps along each weak direction (0: kept at "
+                                f"{OBSERVE_STEP} steps along each weak direction (0: kept at "
                                 "T_init; None: unbounded)")
     tz_sigmas: float | None = _f(1.0, "sigma", "the translation along the optical axis moves "
                                  "at most this many of its observability 1-sigma (per px of "

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..optional import import_torch
-from ..params import RefineParams
+from ..params import OBSERVE_STEP_CM, OBSERVE_STEP_DEG, RefineParams
 from .loss import PackedSamples, pack
 
 __all__ = ["XI_NAMES", "Observability", "observability"]
@@ -76,7 +76,8 @@ def _describe(d: np.ndarray) -> str:
     return " ".join(terms)
 
 
-def observability(samples, calib, T, tol_deg: float = 0.1, tol_cm: float = 2.0,
+def observability(samples, calib, T, tol_deg: float = OBSERVE_STEP_DEG,
+                  tol_cm: float = OBSERVE_STEP_CM,
                   min_shift_px: float = RefineParams.min_shift_px,
                   coords=range(6), edges=None) -> Observability:
     """What the samples' points can tell about the extrinsics near ``T``.

@@ -10,6 +10,7 @@ import numpy as np
 
 from ...data.camera import Calibration
 from ...geometry import project
+from ...params import OBSERVE_STEP_CM, OBSERVE_STEP_DEG
 from .common import _crop, _plt, zoom_box
 from .maps import map_overlay
 
@@ -121,7 +122,8 @@ def observability_bars(analyses: dict, min_shift_px: float, figsize=(12, 3.4)):
     a1.set_yscale("log")
     a1.set_xticks(range(6))
     a1.set_xlabel("singular direction (by singular value: most to least observable)")
-    a1.set_ylabel("largest point shift [px]\nper 0.1° / 2 cm step")
+    a1.set_ylabel(f"largest point shift [px]\nper {OBSERVE_STEP_DEG:g}° / {OBSERVE_STEP_CM:g} cm "
+                  "step")
     a1.legend(fontsize=8)
     a2.set_yscale("log")
     a2.set_xticks(range(6))
@@ -130,8 +132,10 @@ def observability_bars(analyses: dict, min_shift_px: float, figsize=(12, 3.4)):
                        fontsize=8)
     # The package's targets, each over its own axes: 2 cm for t_x and t_y (t_z has none:
     # it is bounded instead, tz_sigmas), 0.1 deg for each rotation.
-    a2.hlines(2.0, -0.5, 1.5, color="tab:gray", lw=1.0, ls=":", label="target: 2 cm (tx, ty)")
-    a2.hlines(0.1, 2.5, 5.5, color="k", lw=1.0, ls="--", label="target: 0.1°")
+    a2.hlines(OBSERVE_STEP_CM, -0.5, 1.5, color="tab:gray", lw=1.0, ls=":",
+              label=f"target: {OBSERVE_STEP_CM:g} cm (tx, ty)")
+    a2.hlines(OBSERVE_STEP_DEG, 2.5, 5.5, color="k", lw=1.0, ls="--",
+              label=f"target: {OBSERVE_STEP_DEG:g}°")
     a2.set_ylabel("1σ per px of noise")
     a2.legend(fontsize=8)
     fig.tight_layout()
