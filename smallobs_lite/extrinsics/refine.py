@@ -351,6 +351,32 @@ def _bounds_of(packed, edges, calib, T0, p: RefineParams, flags: list):
     return ob, bounds, tz_bound
 
 
+class _Loss:
+    """The objective at the correction xi (6,) [m, rad] from ``T0``, plus the prior's pull
+    towards ``T0`` along the weak directions; ``full`` is it on every sample, as a float."""
+
+    def __init__(self, obj: Objective, packed, edges, K, T0, ob: Observability,
+                 prior: float):
+        torch = import_torch()
+        self.obj, self.packed, self.edges, self.prior = obj, packed, edges, prior
+        self.Kt, self.T0t = torch.as_tensor(K), torch.as_tensor(T0)
+        self.scale, self.weak = torch.as_tensor(ob.scale), torch.as_tensor(ob.weak)
+
+    def __call__(self, xi, weights=None):
+        from ..geometry import xi_to_matrix_torch
+
+        val = self.obj(self.packed, self.Kt, xi_to_matrix_torch(xi) @ self.T0t, weights,
+                       self.edges)
+        if self.prior and self.weak.shape[1]:
+            val = val + self.prior * ((self.weak.T @ (xi / self.scale)) ** 2).sum()
+        return val
+
+    def full(self, xi) -> float:
+        torch = import_torch()
+        with torch.no_grad():
+            return float(self(torch.as_tensor(xi)))
+
+
 class _Minibatches:
     """Sample weights of each step: None (every sample) unless ``batch`` is smaller than
     the ``n`` samples; then 1 on ``batch`` of them, drawn without replacement from a
@@ -374,8 +400,6 @@ class _Minibatches:
 def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> RefineResult:
     """One pass of :func:`refine_extrinsics` on checked samples."""
     torch = import_torch()
-    from ..geometry import xi_to_matrix_torch
-
     batch, schedule = p.batch, p.schedule
     lr_rot, lr_trans, max_iters, eval_every = p.lr_rot, p.lr_trans, p.max_iters, p.eval_every
     K, width, height = _camera(calib)
@@ -384,26 +408,13 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
     rng = np.random.default_rng(p.seed)
     packed, edges = pack(good, width, height, getattr(calib, "distortion", None))
     ob, bounds, tz_bound = _bounds_of(packed, edges, calib, T0, p, flags)
-    scale = torch.as_tensor(ob.scale)
-    weak_all = torch.as_tensor(ob.weak)
-    Kt = torch.as_tensor(K)
-    T0t = torch.as_tensor(T0)
+    objective_at = _Loss(obj, packed, edges, K, T0, ob, p.prior)
+    full_loss = objective_at.full
     nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     omega = torch.zeros(3, dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([{"params": [omega], "lr": lr_rot},
                             {"params": [nu], "lr": lr_trans}])
     rot_group, trans_group = opt.param_groups
-
-    def objective_at(xi, weights=None):
-        val = obj(packed, Kt, xi_to_matrix_torch(xi) @ T0t, weights, edges)
-        if p.prior and weak_all.shape[1]:
-            val = val + p.prior * ((weak_all.T @ (xi / scale)) ** 2).sum()
-        return val
-
-    def full_loss(xi):
-        with torch.no_grad():
-            return float(objective_at(torch.as_tensor(xi)))
-
     init_loss = full_loss(np.zeros(6))
     res = RefineResult(T=T0.copy(), T_init=T0.copy(), initial_loss=init_loss,
                        final_loss=init_loss, flags=flags, observability=ob,
