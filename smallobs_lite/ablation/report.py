@@ -388,90 +388,109 @@ def _point_tables(record: dict) -> list[str]:
 
 def format_tables(record: dict) -> str:
     """The markdown tables (mean ± std over seeds, the paper's numbers beside)."""
-    s = record["settings"]
-    t = _train_settings(s)
     res = record["results"]
-    lines = ["# Ablations on the synthetic course data", "",
-             f"Mean ± std over {_seeds_line(s)}; {record['test_frames_scored']} test frames "
-             f"scored at full resolution ({_calibration_line(s)}). Training: "
-             f"{_base_line(s)}{t['iters']} iterations of {t['batch']} crops "
-             f"{tuple(t['crop'] or ())} at 1/"
-             f"{t['factor']} resolution ({_share(t.get('obstacle_share', 0.5))}, class "
-             f"weights {t.get('weighting', 'log')}), model selection on the validation split "
-             f"({t['select']}). {_instances_line(record)}Paper: DeepLabV3+ on the real "
-             "dataset.", "",
-             f"Made by `{_command(s)}`" + (f" at commit {record['code']}"
-                                             if record.get("code") else "")
-             + ("" if t.get("threads") is not None else
-                " (its torch thread count was not recorded: torch's default on the machine "
-                "that made it)") + ".", ""]
+    lines = _header(record)
     point = _at_point(record)
     if point:
         lines += [_point_intro(record), ""]
     for title, rows in TABLES.items():
         rows = [(lab, c) for lab, c in rows if c in res]
-        if not rows:
-            continue
-        if point:
-            counts = sorted({len(res[c]["runs"]) for _, c in rows})
-            shared = None
-            if len(counts) > 1:
-                # A mean over five seeds beside one seed's value would compare seeds, not
-                # rows: every row is read on the seeds all of them trained.
-                shared = set.intersection(*({r.get("seed") for r in res[c]["runs"]}
-                                            for _, c in rows)) or None
-            lines += [f"## {title}", ""] + _point_rows(res, rows, shared) + [""]
-            if shared is None and len(counts) > 1:
-                lines += ["Rows here trained no seed in common: each is its own mean, and "
-                          "they are not compared row by row.", ""]
-            if shared is not None:
-                more = [(lab, c) for lab, c in rows if len(res[c]["runs"]) > len(shared)]
-                names = ", ".join(sorted(str(x) for x in shared))
-                lines += [f"Every row here is read on seed{'s' * (len(shared) > 1)} {names}, "
-                          + ("the one seed" if len(shared) == 1 else "the seeds")
-                          + " every row trained"
-                          + "".join(f"; {lab} over its {len(res[c]['runs'])} seeds: IDR "
-                                    f"{_pm(res[c], 'idr')} (Table 1)" for lab, c in more)
-                          + ". Compare rows by the paired differences below, taken over "
-                          "the seeds both rows trained.", ""]
-            continue
-        lines += [f"## {title}", "",
-                  "| method | IDR | iFDR | PDR | mIoU | paper IDR / iFDR / PDR / mIoU |",
-                  "|---|---|---|---|---|---|"]
-        for lab, c in rows:
-            paper = " / ".join("–" if v is None else f"{v:g}" for v in PAPER[c])
-            sigma = res[c].get("params", {}).get("confidence", {}).get("sigma")
-            if sigma is not None and "σ" in lab:  # the sigma the row really used
-                lab = re.sub(r"σ [0-9.]+", f"σ {sigma:g}", lab)
-            lines.append(f"| {lab} | " + " | ".join(_pm(res[c], k) for k in METRICS) +
-                         f" | {paper} |")
-        lines.append("")
+        if rows:
+            lines += (_point_section if point else _mean_section)(title, rows, res)
     lines += _point_tables(record) if point else _interval_tables(record)
-    ext = record.get("extrinsics", {})
-    errs = [(e["error_before"], e["error_after"]) for e in ext.values() if "error_after" in e]
-    pooled = next((e["pooled"] for e in ext.values() if "pooled" in e), None)
-    if pooled is not None and "axis_error_after" in pooled:
-        b, a = pooled["axis_error_before"], pooled["axis_error_after"]
-        lines += ["## Extrinsics of the rig (true ones known: synthetic)", "",
-                  f"One refinement on {pooled['frames']} training frames "
-                  f"({pooled['samples']} samples, from the coarse extrinsics; road-edge "
-                  f"weight {s.get('refine', {}).get('edge', 0):g}):", "",
-                  "| | pitch ° | yaw ° | roll ° | x cm | y cm | z cm |",
-                  "|---|---|---|---|---|---|---|",
-                  "| coarse | " + " | ".join(f"{v:.3f}" if i < 3 else f"{v:.2f}"
-                                             for i, v in enumerate(b)) + " |",
-                  "| refined | " + " | ".join(f"{v:.3f}" if i < 3 else f"{v:.2f}"
-                                              for i, v in enumerate(a)) + " |", ""]
-    elif errs:
-        b = np.array([e[0] for e in errs])
-        a = np.array([e[1] for e in errs])
-        lines += ["## Extrinsics of the sequences (true ones known: synthetic)", "",
-                  f"Median rotation error {np.median(b[:, 0]):.2f}° coarse -> "
-                  f"{np.median(a[:, 0]):.2f}° refined; translation {np.median(b[:, 1]):.1f} "
-                  f"-> {np.median(a[:, 1]):.1f} cm ({len(errs)} sequences).", ""]
+    lines += _extrinsics_section(record)
     t = record.get("timing", {})
     if "total_s" in t:
         lines += [f"Whole run: {t['total_s'] / 60:.1f} min on {record['machine']['platform']}.",
                   ""]
     return "\n".join(lines)
 
+
+def _header(record: dict) -> list[str]:
+    """The title and what made the run: seeds, test frames, training, command, commit."""
+    s = record["settings"]
+    t = _train_settings(s)
+    return ["# Ablations on the synthetic course data", "",
+            f"Mean ± std over {_seeds_line(s)}; {record['test_frames_scored']} test frames "
+            f"scored at full resolution ({_calibration_line(s)}). Training: "
+            f"{_base_line(s)}{t['iters']} iterations of {t['batch']} crops "
+            f"{tuple(t['crop'] or ())} at 1/"
+            f"{t['factor']} resolution ({_share(t.get('obstacle_share', 0.5))}, class "
+            f"weights {t.get('weighting', 'log')}), model selection on the validation split "
+            f"({t['select']}). {_instances_line(record)}Paper: DeepLabV3+ on the real "
+            "dataset.", "",
+            f"Made by `{_command(s)}`" + (f" at commit {record['code']}"
+                                            if record.get("code") else "")
+            + ("" if t.get("threads") is not None else
+               " (its torch thread count was not recorded: torch's default on the machine "
+               "that made it)") + ".", ""]
+
+
+def _point_section(title: str, rows: list, res: dict) -> list[str]:
+    """One table at the operating point; rows of different seed counts are read on the
+    seeds every row trained."""
+    counts = sorted({len(res[c]["runs"]) for _, c in rows})
+    shared = None
+    if len(counts) > 1:
+        # A mean over five seeds beside one seed's value would compare seeds, not
+        # rows: every row is read on the seeds all of them trained.
+        shared = set.intersection(*({r.get("seed") for r in res[c]["runs"]}
+                                    for _, c in rows)) or None
+    lines = [f"## {title}", ""] + _point_rows(res, rows, shared) + [""]
+    if shared is None and len(counts) > 1:
+        lines += ["Rows here trained no seed in common: each is its own mean, and "
+                  "they are not compared row by row.", ""]
+    if shared is not None:
+        more = [(lab, c) for lab, c in rows if len(res[c]["runs"]) > len(shared)]
+        names = ", ".join(sorted(str(x) for x in shared))
+        lines += [f"Every row here is read on seed{'s' * (len(shared) > 1)} {names}, "
+                  + ("the one seed" if len(shared) == 1 else "the seeds")
+                  + " every row trained"
+                  + "".join(f"; {lab} over its {len(res[c]['runs'])} seeds: IDR "
+                            f"{_pm(res[c], 'idr')} (Table 1)" for lab, c in more)
+                  + ". Compare rows by the paired differences below, taken over "
+                  "the seeds both rows trained.", ""]
+    return lines
+
+
+def _mean_section(title: str, rows: list, res: dict) -> list[str]:
+    """One table of a record without an operating point: mean ± std of each metric."""
+    lines = [f"## {title}", "",
+             "| method | IDR | iFDR | PDR | mIoU | paper IDR / iFDR / PDR / mIoU |",
+             "|---|---|---|---|---|---|"]
+    for lab, c in rows:
+        paper = " / ".join("–" if v is None else f"{v:g}" for v in PAPER[c])
+        sigma = res[c].get("params", {}).get("confidence", {}).get("sigma")
+        if sigma is not None and "σ" in lab:  # the sigma the row really used
+            lab = re.sub(r"σ [0-9.]+", f"σ {sigma:g}", lab)
+        lines.append(f"| {lab} | " + " | ".join(_pm(res[c], k) for k in METRICS) +
+                     f" | {paper} |")
+    return lines + [""]
+
+
+def _extrinsics_section(record: dict) -> list[str]:
+    """The refined extrinsics against the true ones, where they are known."""
+    s = record["settings"]
+    ext = record.get("extrinsics", {})
+    errs = [(e["error_before"], e["error_after"]) for e in ext.values() if "error_after" in e]
+    pooled = next((e["pooled"] for e in ext.values() if "pooled" in e), None)
+    if pooled is not None and "axis_error_after" in pooled:
+        b, a = pooled["axis_error_before"], pooled["axis_error_after"]
+        return ["## Extrinsics of the rig (true ones known: synthetic)", "",
+                f"One refinement on {pooled['frames']} training frames "
+                f"({pooled['samples']} samples, from the coarse extrinsics; road-edge "
+                f"weight {s.get('refine', {}).get('edge', 0):g}):", "",
+                "| | pitch ° | yaw ° | roll ° | x cm | y cm | z cm |",
+                "|---|---|---|---|---|---|---|",
+                "| coarse | " + " | ".join(f"{v:.3f}" if i < 3 else f"{v:.2f}"
+                                           for i, v in enumerate(b)) + " |",
+                "| refined | " + " | ".join(f"{v:.3f}" if i < 3 else f"{v:.2f}"
+                                            for i, v in enumerate(a)) + " |", ""]
+    if errs:
+        b = np.array([e[0] for e in errs])
+        a = np.array([e[1] for e in errs])
+        return ["## Extrinsics of the sequences (true ones known: synthetic)", "",
+                f"Median rotation error {np.median(b[:, 0]):.2f}° coarse -> "
+                f"{np.median(a[:, 0]):.2f}° refined; translation {np.median(b[:, 1]):.1f} "
+                f"-> {np.median(a[:, 1]):.1f} cm ({len(errs)} sequences).", ""]
+    return []
