@@ -187,6 +187,66 @@ def _trajectory(rng: np.random.Generator, frames: int, s_start: float):
     return s, lateral, v
 
 
+def _rig_calibration(spec: SequenceSpec, rng, seed: int, preset: str) -> Calibration:
+    """The sequence's camera and extrinsics: drawn from ``rng``, or, for a sequence of a
+    named vehicle, from the vehicle's own stream (every sequence of it shares one rig)."""
+    if spec.vehicle is None:
+        K, T_cam_lidar, T_coarse = _camera(rng)
+    else:
+        vkey = int.from_bytes(hashlib.sha256(f"vehicle:{spec.vehicle}".encode()).digest()[:4],
+                              "little")
+        K, T_cam_lidar, T_coarse = _camera(np.random.default_rng([seed, vkey]))
+    return Calibration(K=K, T_cam_lidar=T_cam_lidar, width=1280, height=720,
+                       T_cam_lidar_coarse=T_coarse,
+                       source=f"smallobs_lite synthetic world (preset {preset}, seed {seed}, "
+                              f"vehicle {spec.vehicle or spec.name}): T_cam_lidar is exact; "
+                              "T_cam_lidar_coarse is perturbed")
+
+
+class _Odometry:
+    """LOAM-like odometry: each frame's true motion, scaled, noisy and with a drifting
+    yaw, accumulated from the first frame (the identity)."""
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self.pose = np.eye(4)
+        self.yaw_bias = rng.normal(0, np.radians(0.03))
+        self.scale_err = 1.0 + rng.normal(0, 0.01)
+        self.prev_true = None
+
+    def step(self, T_true: np.ndarray) -> np.ndarray:
+        """The odometry pose of the frame whose true pose is ``T_true``."""
+        rng = self.rng
+        if self.prev_true is not None:
+            d = se3_inverse(self.prev_true) @ T_true
+            dn = se3(so3_exp([rng.normal(0, np.radians(0.02)),
+                              rng.normal(0, np.radians(0.02)),
+                              self.yaw_bias + rng.normal(0, np.radians(0.08))]) @ d[:3, :3],
+                     d[:3, 3] * self.scale_err + rng.normal(0, 0.01, 3))
+            self.pose = self.pose @ dn
+        self.prev_true = T_true
+        return self.pose
+
+
+def _scene_record(spec: SequenceSpec, world, preset: str, seed: int, n: int, mount, tilt,
+                  speed) -> dict:
+    """``ground_truth/scene.json``: how the sequence was made."""
+    return {
+        "generator_version": GENERATOR_VERSION, "preset": preset, "seed": seed,
+        "sequence": spec.name, "split": spec.split, "frames": n, "frame_dt_s": FRAME_DT,
+        "curbs": spec.curbs, "curb_height_m": round(world.curb_height, 4),
+        "curvy": spec.curvy, "road_width_m": round(world.route.width, 4),
+        "rig": spec.rig, "vehicle": spec.vehicle, "lidar_height_m": round(float(mount), 4),
+        "lidar_tilt_deg": round(float(-np.degrees(tilt)), 4),
+        "label_stride": spec.label_stride,
+        "lighting": {"ambient": round(world.ambient, 4), "direct": round(world.direct, 4),
+                     "exposure": round(world.exposure, 4)},
+        "sun_direction": np.round(world.sun, 4).tolist(),
+        "speed_m_s": np.round(speed, 3).tolist(),
+        "obstacle_kinds": {str(2 + i): k["name"] for i, k in enumerate(OBSTACLE_KINDS)},
+    }
+
+
 def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
                       frames: int | None = None, timing: SynthTiming | None = None,
                       progress=None) -> Path:
@@ -198,18 +258,8 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
     s, lateral, speed = _trajectory(rng, n, s_start)
     world = build_world(rng, length=float(s[-1]) + 75.0, curbs=spec.curbs, curvy=spec.curvy,
                         ego_s_range=(float(s[0]), float(s[-1])), ego_lateral=float(lateral[0]))
-    if spec.vehicle is None:
-        K, T_cam_lidar, T_coarse = _camera(rng)
-    else:
-        vkey = int.from_bytes(hashlib.sha256(f"vehicle:{spec.vehicle}".encode()).digest()[:4],
-                              "little")
-        K, T_cam_lidar, T_coarse = _camera(np.random.default_rng([seed, vkey]))
-    calib = Calibration(K=K, T_cam_lidar=T_cam_lidar, width=1280, height=720,
-                        T_cam_lidar_coarse=T_coarse,
-                        source=f"smallobs_lite synthetic world (preset {preset}, seed {seed}, "
-                               f"vehicle {spec.vehicle or spec.name}): T_cam_lidar is exact; "
-                               "T_cam_lidar_coarse is perturbed")
-    T_lidar_cam = se3_inverse(T_cam_lidar)
+    calib = _rig_calibration(spec, rng, seed, preset)
+    K, T_lidar_cam = calib.K, se3_inverse(calib.T_cam_lidar)
     mount, tilt = _mount(rng, spec.rig)
     frame_rng = np.random.default_rng([seed, key, 1])
 
@@ -225,24 +275,14 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
     pending: list = []
     try:
         calib.save(tmp / "calib.json")
-        odo = np.eye(4)
-        yaw_bias = frame_rng.normal(0, np.radians(0.03))
-        scale_err = 1.0 + frame_rng.normal(0, 0.01)
-        prev_true = None
+        odometry = _Odometry(frame_rng)
         for k in range(n):
             t_frame = time.perf_counter()
             (xy,), (heading,) = world.route.at([s[k]], lateral[k])
             pitch = np.radians(0.3) * np.sin(k * 0.9) + frame_rng.normal(0, np.radians(0.05))
             roll = np.radians(0.2) * np.sin(k * 0.7) + frame_rng.normal(0, np.radians(0.05))
             T_true = se3(_rot_zyx(heading, pitch + tilt, roll), [xy[0], xy[1], mount])
-            if prev_true is not None:  # LOAM-like odometry: scaled, noisy, drifting yaw
-                d = se3_inverse(prev_true) @ T_true
-                dn = se3(so3_exp([frame_rng.normal(0, np.radians(0.02)),
-                                  frame_rng.normal(0, np.radians(0.02)),
-                                  yaw_bias + frame_rng.normal(0, np.radians(0.08))]) @ d[:3, :3],
-                         d[:3, 3] * scale_err + frame_rng.normal(0, 0.01, 3))
-                odo = odo @ dn
-            prev_true = T_true
+            odo = odometry.step(T_true)
             tim: dict[str, float] = {}
             t_ray = time.perf_counter()
             scan = simulate_vlp16(world, T_true, frame_rng, VLP16())
@@ -264,20 +304,7 @@ def generate_sequence(spec: SequenceSpec, dest: Path, seed: int, preset: str,
         obstacles = [o.to_dict() for o in world.obstacles]
         atomic_write_bytes(truth_path(tmp, "obstacles"),
                            (json.dumps(obstacles, indent=1) + "\n").encode())
-        scene = {
-            "generator_version": GENERATOR_VERSION, "preset": preset, "seed": seed,
-            "sequence": spec.name, "split": spec.split, "frames": n, "frame_dt_s": FRAME_DT,
-            "curbs": spec.curbs, "curb_height_m": round(world.curb_height, 4),
-            "curvy": spec.curvy, "road_width_m": round(world.route.width, 4),
-            "rig": spec.rig, "vehicle": spec.vehicle, "lidar_height_m": round(float(mount), 4),
-            "lidar_tilt_deg": round(float(-np.degrees(tilt)), 4),
-            "label_stride": spec.label_stride,
-            "lighting": {"ambient": round(world.ambient, 4), "direct": round(world.direct, 4),
-                         "exposure": round(world.exposure, 4)},
-            "sun_direction": np.round(world.sun, 4).tolist(),
-            "speed_m_s": np.round(speed, 3).tolist(),
-            "obstacle_kinds": {str(2 + i): k["name"] for i, k in enumerate(OBSTACLE_KINDS)},
-        }
+        scene = _scene_record(spec, world, preset, seed, n, mount, tilt, speed)
         atomic_write_bytes(truth_path(tmp, "scene"),
                            (json.dumps(scene, indent=1) + "\n").encode())
         old = None
