@@ -286,6 +286,27 @@ def train_segmenter(train: SegmentationSet, val: SegmentationSet,
         return _train(train, val, p, seed, device, progress, init_model, on_eval)
 
 
+def _start_model(in_channels: int, p: TrainParams, init_model):
+    """The network training starts from (built after the seed is set)."""
+    if init_model is not None:
+        return copy.deepcopy(init_model)
+    if in_channels == 4 and p.paired_init:
+        # The same start as the RGB network of this seed, with the map's weights at 0:
+        # rows of a table differ only by what the map adds (paired comparison).
+        return widen_first_conv(build_model(3, p), "zero")
+    return build_model(in_channels, p)
+
+
+def _rate(i: int, p: TrainParams) -> float:
+    """The learning rate of iteration ``i`` (from 1): cosine or constant, after a linear
+    warm-up."""
+    rate = 0.5 * p.lr * (1.0 + np.cos(np.pi * (i - 1) / p.iters)) if p.schedule == "cosine" \
+        else p.lr
+    if i <= p.warmup:
+        rate *= i / p.warmup
+    return rate
+
+
 def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_eval):
     from ..optional import torch_device
 
@@ -297,15 +318,7 @@ def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_ev
     device = device or torch_device()
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    if init_model is not None:
-        model = copy.deepcopy(init_model)
-    elif train.x.shape[1] == 4 and p.paired_init:
-        # The same start as the RGB network of this seed, with the map's weights at 0:
-        # rows of a table differ only by what the map adds (paired comparison).
-        model = widen_first_conv(build_model(3, p), "zero")
-    else:
-        model = build_model(train.x.shape[1], p)
-    model.to(device)
+    model = _start_model(train.x.shape[1], p, init_model).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     w = class_weights(np.bincount(train.y.ravel(), minlength=3)).to(device) \
         if p.weighting == "log" else None
@@ -327,12 +340,8 @@ def _train(train, val, p: TrainParams, seed, device, progress, init_model, on_ev
         bar = tqdm(it, desc=f"train {train.input}", unit="it")
         it = bar
     for i in it:
-        rate = 0.5 * lr * (1.0 + np.cos(np.pi * (i - 1) / iters)) if p.schedule == "cosine" \
-            else lr
-        if i <= p.warmup:
-            rate *= i / p.warmup
         for g in opt.param_groups:
-            g["lr"] = rate
+            g["lr"] = _rate(i, p)
         xb, yb = sampler.take(train.x, train.y, batch)
         if p.map_dropout and xb.shape[1] == 4:
             # Modality dropout: some crops train without the map, so that the image path
