@@ -294,96 +294,113 @@ def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str
 
 
 def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
-    from .params import TemporalParams
-
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     if frames < 1 or repeats < 1:
         raise ValueError("--frames and --repeats must be positive")
-    if what == "synth":
-        r = bench_synth(frames, repeats)
-        print(f"synth, full 1280x720 frame + VLP-16 scan + labels, {cores} cores, median of "
-              f"{frames * repeats} frames:")
-        for k in ("raycast", "shading"):
-            print(f"  {k:<8} {r[k] * 1e3:7.1f} ms")
-        print(f"  writing  {r['writing'] * 1e3:7.1f} ms  (on a second thread, beside the next "
-              "frame's rendering)")
-        print(f"  total    {r['total'] * 1e3:7.1f} ms  ->  {1.0 / r['total']:.1f} frames/s")
-        return 0
-    if what == "lidar":
-        r = bench_lidar(repeats=max(10, repeats * 10))
-        from .lidar import ring_kernel
+    if what not in BENCHES:
+        raise ValueError(f"unknown benchmark {what!r}")
+    BENCHES[what](frames, repeats, cores)
+    return 0
 
-        eng = "numba" if ring_kernel.available() else "numpy"
-        print(f"LiDAR stage, {cores} cores, medians (engine {eng}; the numpy engine, numba "
-              "and the loop give identical flags, checked):")
-        for name in ("full", "sample"):
-            n = int(r[f"{name}_points"])
-            print(f"  {name} scan ({n} points):")
-            print(f"    breakpoints            {r[f'{name}_breakpoints'] * 1e3:8.2f} ms")
-            print(f"    breakpoints + segments {r[f'{name}_bp_segments'] * 1e3:8.2f} ms")
-            if f"{name}_breakpoints_numpy" in r:
-                print(f"    numpy engine           {r[f'{name}_breakpoints_numpy'] * 1e3:8.2f} ms"
-                      f"  (+ segments {r[f'{name}_bp_segments_numpy'] * 1e3:.2f} ms)")
-            print(f"    plain Python loop      {r[f'{name}_loop'] * 1e3:8.2f} ms  "
-                  f"({r[f'{name}_loop'] / r[f'{name}_breakpoints']:.0f}x slower)")
-            print(f"    RANSAC baseline        {r[f'{name}_ransac'] * 1e3:8.2f} ms")
-            print(f"    run_frame (default)    {r[f'{name}_run_frame'] * 1e3:8.2f} ms  "
-                  "(ground plane + road estimate + segments: what users run)")
-        for sigma in (5, 7):
-            print(f"  confidence map, 300 points, sigma {sigma} px: "
-                  f"{r[f'cmap_300_sigma{sigma}'] * 1e3:.2f} ms")
-        f = bench_first_call()
-        print(f"  a fresh process (median of 3): import smallobs_lite {f['import'] * 1e3:.0f} ms,"
-              f" first run_frame {f['first_run_frame'] * 1e3:.0f} ms, second "
-              f"{f['second_run_frame'] * 1e3:.0f} ms")
-        return 0
-    if what == "temporal":
-        r = bench_temporal(repeats=repeats)
-        print(f"temporal propagation, history {TemporalParams().history}, 1280x720, {cores} "
-              "cores (LiDAR stage excluded):")
-        print(f"  template-matching aggregation  median {r['aggregation'] * 1e3:6.1f} ms, "
-              f"90th percentile {r['aggregation_p90'] * 1e3:6.1f} ms, "
-              f"{r['templates_per_frame']:.1f} templates per frame")
-        print(f"  odometry forward projection    median {r['forward'] * 1e3:6.1f} ms")
-        return 0
-    if what == "widgets":
-        r = bench_widgets()
-        print(f"chapter-02 sliders at 1280x720, {cores} cores, median of 12 updates:")
-        print(f"  recompute           {r['recompute'] * 1e3:7.1f} ms")
-        print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms (changed artists "
-              f"only; the default)")
-        print(f"  whole-figure redraw {r['full_redraw'] * 1e3:7.1f} ms (baseline, same run: "
-              f"{r['full_redraw'] / r['recompute_redraw']:.1f}x)")
-        print(f"  ring slider         {r['ring_change'] * 1e3:7.1f} ms (new axis limits: the "
-              "whole figure)")
-        return 0
-    if what == "segmenter":
 
-        from .optional import SEGMENTER_THREADS
+def _report_synth(frames: int, repeats: int, cores: int) -> None:
+    """Run and print ``bench synth``."""
+    r = bench_synth(frames, repeats)
+    print(f"synth, full 1280x720 frame + VLP-16 scan + labels, {cores} cores, median of "
+          f"{frames * repeats} frames:")
+    for k in ("raycast", "shading"):
+        print(f"  {k:<8} {r[k] * 1e3:7.1f} ms")
+    print(f"  writing  {r['writing'] * 1e3:7.1f} ms  (on a second thread, beside the next "
+          "frame's rendering)")
+    print(f"  total    {r['total'] * 1e3:7.1f} ms  ->  {1.0 / r['total']:.1f} frames/s")
 
-        # The default path (every core this process may use), then one thread, in the
-        # same run: the ratio is what the default saves here now.
-        counts = [SEGMENTER_THREADS] + ([1] if SEGMENTER_THREADS != 1 else [])
-        rs = {n: bench_segmenter(frames, repeats, threads=n) for n in counts}
-        r = rs[SEGMENTER_THREADS]
-        print(f"compact segmenter ({int(r['parameters']):,} parameters), CPU, {cores} cores, "
-              f"medians; torch threads {' | '.join(map(str, counts))} (the default, every "
-              "core this process may use, first; then one):")
-        rows = (("inference 320x180, batch 1", "infer_batch1", "frame"),
-                ("inference 320x180, batch 8", "infer_batch8_per_frame", "frame"),
-                ("predict() (numpy in, classes out)", "predict_per_frame", "frame"),
-                (f"training step, {r['train_batch']:.0f} crops {r['crop_h']:.0f}x"
-                 f"{r['crop_w']:.0f}", "train_step", "step"))
-        for label, key, per in rows:
-            cells = " | ".join(f"{rs[n][key] * 1e3:7.1f}" for n in counts)
-            ratio = (f"   (the default takes {r[key] / rs[counts[1]][key]:.2f}x one thread's)"
-                     if len(counts) > 1 else "")
-            print(f"  {label:<36} {cells} ms per {per}{ratio}")
-        print(f"  -> the recipe's {r['iters']:.0f} steps in "
-              f"{r['iters'] * r['train_step'] / 60:.1f} min (+ validation) by default")
-        f = bench_first_predict()
-        print(f"  a fresh process (median of 3): imports (torch included) "
-              f"{f['import'] * 1e3:.0f} ms, first predict() of one frame "
-              f"{f['first_predict'] * 1e3:.0f} ms, second {f['second_predict'] * 1e3:.0f} ms")
-        return 0
-    raise ValueError(f"unknown benchmark {what!r}")
+
+def _report_lidar(frames: int, repeats: int, cores: int) -> None:
+    """Run and print ``bench lidar``."""
+    r = bench_lidar(repeats=max(10, repeats * 10))
+    from .lidar import ring_kernel
+
+    eng = "numba" if ring_kernel.available() else "numpy"
+    print(f"LiDAR stage, {cores} cores, medians (engine {eng}; the numpy engine, numba "
+          "and the loop give identical flags, checked):")
+    for name in ("full", "sample"):
+        n = int(r[f"{name}_points"])
+        print(f"  {name} scan ({n} points):")
+        print(f"    breakpoints            {r[f'{name}_breakpoints'] * 1e3:8.2f} ms")
+        print(f"    breakpoints + segments {r[f'{name}_bp_segments'] * 1e3:8.2f} ms")
+        if f"{name}_breakpoints_numpy" in r:
+            print(f"    numpy engine           {r[f'{name}_breakpoints_numpy'] * 1e3:8.2f} ms"
+                  f"  (+ segments {r[f'{name}_bp_segments_numpy'] * 1e3:.2f} ms)")
+        print(f"    plain Python loop      {r[f'{name}_loop'] * 1e3:8.2f} ms  "
+              f"({r[f'{name}_loop'] / r[f'{name}_breakpoints']:.0f}x slower)")
+        print(f"    RANSAC baseline        {r[f'{name}_ransac'] * 1e3:8.2f} ms")
+        print(f"    run_frame (default)    {r[f'{name}_run_frame'] * 1e3:8.2f} ms  "
+              "(ground plane + road estimate + segments: what users run)")
+    for sigma in (5, 7):
+        print(f"  confidence map, 300 points, sigma {sigma} px: "
+              f"{r[f'cmap_300_sigma{sigma}'] * 1e3:.2f} ms")
+    f = bench_first_call()
+    print(f"  a fresh process (median of 3): import smallobs_lite {f['import'] * 1e3:.0f} ms,"
+          f" first run_frame {f['first_run_frame'] * 1e3:.0f} ms, second "
+          f"{f['second_run_frame'] * 1e3:.0f} ms")
+
+
+def _report_temporal(frames: int, repeats: int, cores: int) -> None:
+    """Run and print ``bench temporal``."""
+    from .params import TemporalParams
+
+    r = bench_temporal(repeats=repeats)
+    print(f"temporal propagation, history {TemporalParams().history}, 1280x720, {cores} "
+          "cores (LiDAR stage excluded):")
+    print(f"  template-matching aggregation  median {r['aggregation'] * 1e3:6.1f} ms, "
+          f"90th percentile {r['aggregation_p90'] * 1e3:6.1f} ms, "
+          f"{r['templates_per_frame']:.1f} templates per frame")
+    print(f"  odometry forward projection    median {r['forward'] * 1e3:6.1f} ms")
+
+
+def _report_widgets(frames: int, repeats: int, cores: int) -> None:
+    """Run and print ``bench widgets``."""
+    r = bench_widgets()
+    print(f"chapter-02 sliders at 1280x720, {cores} cores, median of 12 updates:")
+    print(f"  recompute           {r['recompute'] * 1e3:7.1f} ms")
+    print(f"  recompute + redraw  {r['recompute_redraw'] * 1e3:7.1f} ms (changed artists "
+          f"only; the default)")
+    print(f"  whole-figure redraw {r['full_redraw'] * 1e3:7.1f} ms (baseline, same run: "
+          f"{r['full_redraw'] / r['recompute_redraw']:.1f}x)")
+    print(f"  ring slider         {r['ring_change'] * 1e3:7.1f} ms (new axis limits: the "
+          "whole figure)")
+
+
+def _report_segmenter(frames: int, repeats: int, cores: int) -> None:
+    """Run and print ``bench segmenter``."""
+    from .optional import SEGMENTER_THREADS
+
+    # The default path (every core this process may use), then one thread, in the
+    # same run: the ratio is what the default saves here now.
+    counts = [SEGMENTER_THREADS] + ([1] if SEGMENTER_THREADS != 1 else [])
+    rs = {n: bench_segmenter(frames, repeats, threads=n) for n in counts}
+    r = rs[SEGMENTER_THREADS]
+    print(f"compact segmenter ({int(r['parameters']):,} parameters), CPU, {cores} cores, "
+          f"medians; torch threads {' | '.join(map(str, counts))} (the default, every "
+          "core this process may use, first; then one):")
+    rows = (("inference 320x180, batch 1", "infer_batch1", "frame"),
+            ("inference 320x180, batch 8", "infer_batch8_per_frame", "frame"),
+            ("predict() (numpy in, classes out)", "predict_per_frame", "frame"),
+            (f"training step, {r['train_batch']:.0f} crops {r['crop_h']:.0f}x"
+             f"{r['crop_w']:.0f}", "train_step", "step"))
+    for label, key, per in rows:
+        cells = " | ".join(f"{rs[n][key] * 1e3:7.1f}" for n in counts)
+        ratio = (f"   (the default takes {r[key] / rs[counts[1]][key]:.2f}x one thread's)"
+                 if len(counts) > 1 else "")
+        print(f"  {label:<36} {cells} ms per {per}{ratio}")
+    print(f"  -> the recipe's {r['iters']:.0f} steps in "
+          f"{r['iters'] * r['train_step'] / 60:.1f} min (+ validation) by default")
+    f = bench_first_predict()
+    print(f"  a fresh process (median of 3): imports (torch included) "
+          f"{f['import'] * 1e3:.0f} ms, first predict() of one frame "
+          f"{f['first_predict'] * 1e3:.0f} ms, second {f['second_predict'] * 1e3:.0f} ms")
+
+
+#: What ``python -m smallobs_lite bench WHAT`` runs.
+BENCHES = {"synth": _report_synth, "lidar": _report_lidar, "temporal": _report_temporal,
+           "widgets": _report_widgets, "segmenter": _report_segmenter}

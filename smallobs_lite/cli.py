@@ -822,8 +822,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _add_bench(sub) -> None:
+    from .bench import BENCHES
+
     sp = sub.add_parser("bench", help="benchmarks: medians and splits on this machine")
-    sp.add_argument("what", choices=["synth", "lidar", "temporal", "widgets", "segmenter"],
+    sp.add_argument("what", choices=list(BENCHES),
                     help="what to benchmark")
     sp.add_argument("--frames", type=int, default=20, help="frames per repeat (default 20)")
     sp.add_argument("--repeats", type=int, default=3, help="repeats (default 3)")
