@@ -196,6 +196,33 @@ def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: i
         return _render_camera(world, T_world_cam, K, width, height, exposure, timings)
 
 
+def _shadowed(world, diffuse, ground_hits, obstacle_hits, px, py, pz, sun, height: int,
+              width: int):
+    """The Lambert term with the sequence's shadows: on the ground, from its
+    sun-visibility map; on obstacles, by one shadow ray per pixel."""
+    o3d = _o3d()
+    import torch
+
+    on_ground = ground_hits & (pz < world.curb_height + 0.03)
+    inv = 1.0 / world.shadow_cell
+    u = ((px - world.shadow_origin[0]) * inv).reshape(height, width).numpy()
+    v = ((py - world.shadow_origin[1]) * inv).reshape(height, width).numpy()
+    lit = torch.from_numpy(_sample_grid(world.shadow, u, v)).reshape(-1)
+    diffuse = torch.where(on_ground, diffuse * lit, diffuse)
+    # An obstacle in a building's shadow is dark too: one shadow ray per obstacle
+    # pixel (a few thousand), towards the sun. It starts 1 m along the ray, above any
+    # obstacle (sun >= 30 deg up, obstacles <= 0.5 m), so that it sees what shades the
+    # obstacle, not the obstacle itself (the Lambert term has its own side).
+    sel = torch.nonzero(obstacle_hits).reshape(-1)
+    if len(sel):
+        origin = torch.stack([px[sel], py[sel], pz[sel]], 1) + 1.0 * sun
+        srays = torch.cat([origin, sun.expand_as(origin)], 1).numpy()
+        occ = world.scene.test_occlusions(o3d.core.Tensor.from_numpy(
+            np.ascontiguousarray(srays, dtype=np.float32)), nthreads=NTHREADS).numpy()
+        diffuse[sel] = diffuse[sel] * torch.from_numpy((~occ).astype(np.float32))
+    return diffuse
+
+
 def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> CameraImage:
     import time
 
@@ -255,24 +282,9 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     # Camouflaged obstacles (the asphalt's texture kind on an obstacle) are shaded like the
     # road around them: only their outline, cast shadow and the LiDAR give them away.
     diffuse = torch.where(flat, torch.clamp(sun[2], min=0).expand_as(diffuse), diffuse)
-    if world.shadow is not None:  # ground shadows from the per-sequence sun-visibility map
-        on_ground = found_t & (pz < world.curb_height + 0.03) & ~obstacle
-        inv = 1.0 / world.shadow_cell
-        u = ((px - world.shadow_origin[0]) * inv).reshape(height, width).numpy()
-        v = ((py - world.shadow_origin[1]) * inv).reshape(height, width).numpy()
-        lit = torch.from_numpy(_sample_grid(world.shadow, u, v)).reshape(-1)
-        diffuse = torch.where(on_ground, diffuse * lit, diffuse)
-        # An obstacle in a building's shadow is dark too: one shadow ray per obstacle
-        # pixel (a few thousand), towards the sun. It starts 1 m along the ray, above any
-        # obstacle (sun >= 30 deg up, obstacles <= 0.5 m), so that it sees what shades the
-        # obstacle, not the obstacle itself (the Lambert term has its own side).
-        sel = torch.nonzero(obstacle & found_t).reshape(-1)
-        if len(sel):
-            origin = torch.stack([px[sel], py[sel], pz[sel]], 1) + 1.0 * sun
-            srays = torch.cat([origin, sun.expand_as(origin)], 1).numpy()
-            occ = world.scene.test_occlusions(o3d.core.Tensor.from_numpy(
-                np.ascontiguousarray(srays, dtype=np.float32)), nthreads=NTHREADS).numpy()
-            diffuse[sel] = diffuse[sel] * torch.from_numpy((~occ).astype(np.float32))
+    if world.shadow is not None:
+        diffuse = _shadowed(world, diffuse, found_t & ~obstacle, obstacle & found_t, px, py,
+                            pz, sun, height, width)
     gain = (1.0 + per_px[:, 3] * tex) * (world.ambient + world.direct * diffuse)
     # Sky (the table's "miss" row holds its colour): brighter towards the zenith.
     exposure = world.exposure if exposure is None else exposure
