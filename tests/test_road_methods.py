@@ -123,3 +123,26 @@ def test_registering_is_checked(band):
             sol.run_frame(pts, params=_params("broken"))
     finally:
         ROAD_METHODS.pop("broken")
+
+
+def test_the_ransac_baseline_isolates_the_road_as_run_frame_does(band, monkeypatch):
+    """ransac_obstacles takes its road from isolate_road, run_frame's own step: the
+    registered method, and a ground plane only where the method or the gate needs one
+    (it fitted one always)."""
+    import smallobs_lite.lidar.road as road
+    from smallobs_lite.lidar.baselines import ransac_obstacles
+
+    toy, _ = band
+    fr = sample_sequence("test", 0).read_frame(4)
+    fitted = []
+    real = road.ground_plane
+    monkeypatch.setattr(road, "ground_plane", lambda *a, **k: fitted.append(1) or real(*a, **k))
+    lp = sol.LidarParams(road="band", max_height=None)
+    mask = ransac_obstacles(fr.points, lp)
+    assert toy.calls == 1 and toy.planes == [None] and not fitted
+    assert mask.any() and not (mask & ~toy(fr.points, None, None, None)).any()
+    plane, on_road = road.isolate_road(fr.points, lp)
+    assert plane is None and np.array_equal(on_road, sol.run_frame(fr, params=_params(
+        "band", max_height=None)).road)
+    ransac_obstacles(fr.points, sol.LidarParams(road="band"))  # the height gate needs it
+    assert fitted == [1]
