@@ -390,10 +390,11 @@ class RefineParams(Params):
     max_trans_m: float = _f(0.3, "m", "trust region of the translation correction")
     min_shift_px: float = _f(0.5, "px", "directions moving no point by this much per "
                              f"{OBSERVE_STEP} step are reported weak (unobservable)")
-    # 5 steps = 10 cm / 0.5 deg: how far a coarse calibration may be off along a direction
-    # the data cannot see (the accuracy bench starts up to 10 cm away). 1 step kept the
-    # truth out of reach from such starts (held-out reprojection p90 3.25 px against 2.73;
-    # tests/bench/calibration_accuracy.py, chapter 05, "Going further").
+    # 5 steps (of OBSERVE_STEP) = 10 cm / 0.5 deg: how far a coarse calibration may be off
+    # along a direction the data cannot see (the accuracy bench starts up to 10 cm away).
+    # 1 step kept the truth out of reach from such starts (held-out reprojection p90
+    # 3.25 px against 2.73; tests/bench/calibration_accuracy.py, chapter 05, "Going
+    # further").
     weak_max: float | None = _f(5.0, "steps", "the correction moves at most this many "
                                 f"{OBSERVE_STEP} steps along each weak direction (0: kept at "
                                 "T_init; None: unbounded)")

@@ -202,8 +202,9 @@ def run_frame(frame, calib: Calibration | None = None, params: MethodParams | No
     Returns
     -------
     FrameResult. Identical to calling the stages one by one (``ring_scan``,
-    ``ground_plane``, ``road_mask``, ``obstacle_segments``, ``confidence_map``) with the
-    same parameters.
+    ``isolate_road`` — the ground plane where the road method or the height gate needs it,
+    then ``road_mask`` —, ``obstacle_segments``, ``confidence_map``) with the same
+    parameters.
 
     Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
     """

@@ -348,3 +348,19 @@ def test_a_table_mixing_seed_counts_reads_every_row_on_the_shared_seeds():
     # A table whose rows all trained the same seeds keeps its means and spreads.
     table1 = format_tables(record).split("## Table 1")[1].split("## ")[0]
     assert f"{res['rgb+cm']['idr']['mean']:.3f} ± {res['rgb+cm']['idr']['std']:.3f}" in table1
+
+
+def test_every_configured_detector_is_in_the_table_under_its_own_name():
+    """The ablation's detectors are one table (issue: one detector contract): each
+    configuration's name is in it, each built detector records the same name, and an
+    unknown name is refused by name."""
+    from smallobs_lite.ablation.run import DETECTORS, _detector
+    from smallobs_lite.ablation.settings import CONFIGS
+    from smallobs_lite.lidar.baselines import Conv1DDetector, RansacDetector
+
+    assert {c.get("detector", "geometric") for c in CONFIGS.values()} <= set(DETECTORS)
+    assert {RansacDetector.name, Conv1DDetector.name} == set(DETECTORS) - {"geometric"}
+    assert _detector(None, {}, AblationSettings()) is None
+    assert _detector("ransac", {}, AblationSettings()).name == "ransac"
+    with pytest.raises(ValueError, match="detector: unknown 'loam'.*geometric, ransac"):
+        _detector("loam", {}, AblationSettings())

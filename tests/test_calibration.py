@@ -341,7 +341,9 @@ def test_pool_samples_takes_sequence_folders_too():
 def test_refine_rig_is_sampling_then_refining():
     """refine_rig (what calibrate and the ablation call) gives what its two steps give by
     hand, for one sequence and pooled; with no sample it keeps the start and says so."""
-    from smallobs_lite.data import load_split
+    import dataclasses
+
+    from smallobs_lite.data import load_sequence, load_split
     from smallobs_lite.data.paths import sample_sequence, samples_root
     from smallobs_lite.extrinsics.refine import (
         make_samples,
@@ -359,17 +361,27 @@ def test_refine_rig_is_sampling_then_refining():
     by_hand = refine_extrinsics(make_samples(seq, frames=[0, 1, 2], select="truth",
                                              T_init=T0, params=p), seq.calibration, T0, p)
     assert np.array_equal(rig.T, by_hand.T) and not np.array_equal(rig.T, T0)
-    assert list(rig.frames()) == [seq.name] and set(rig.frames()[seq.name]) <= {0, 1, 2}
-    assert rig.frames()[seq.name] == sorted({s.index for s in rig.samples})
+    assert list(rig.frames) == [seq.name] and set(rig.frames[seq.name]) <= {0, 1, 2}
+    assert rig.frames[seq.name] == sorted({s.index for s in rig.samples})
     assert rig.refusal == refusal_of(rig.result, p)
     folders = load_split(samples_root(), "train") + load_split(samples_root(), "val")
     pooled = refine_rig(folders, T0, p, frames_per_sequence=2, select="truth")
     want = refine_extrinsics(pool_samples(folders, frames_per_sequence=2, select="truth",
                                           T_init=T0, params=p), seq.calibration, T0, p)
     assert np.array_equal(pooled.T, want.T)
-    assert len(pooled.frames()) == len(folders)
+    assert len(pooled.frames) == len(folders)
+    # Without a start: the sequences' shared coarse extrinsics, checked to be one rig.
+    auto = refine_rig(seq, None, p, frames=[0, 1, 2], select="truth")
+    assert np.array_equal(auto.T, rig.T) and np.array_equal(auto.T_init, T0)
+    other = load_sequence(folders[1])
+    moved = T0.copy()
+    moved[0, 3] += 0.05
+    other.calibration = dataclasses.replace(other.calibration, T_cam_lidar_coarse=moved)
+    with pytest.raises(ValueError, match="differ in T_cam_lidar_coarse"):
+        refine_rig([seq, other], None, p, frames_per_sequence=1, select="truth")
     empty = refine_rig(seq, T0, p, frames=[], select="truth")
-    assert empty.result is None and empty.refusal is None and np.array_equal(empty.T, T0)
+    assert empty.result is None and np.array_equal(empty.T, T0)
+    assert empty.refusal == "no sample: nothing was refined, T is the start"
     with pytest.raises(ValueError, match="frames: several sequences are pooled"):
         refine_rig(folders, T0, p, frames=[0])
     with pytest.raises(ValueError, match="give one of them"):

@@ -90,7 +90,6 @@ def test_idr_by_band_and_bad_input():
         frame_counts(pred[:5], lab)
 
 
-
 def test_bootstrap_over_obstacles_and_the_covered_split():
     from smallobs_lite.evaluation.segmentation import bootstrap_idr
 

@@ -196,7 +196,7 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
     T0 = c.coarse(f"{train[0].path / 'calib.json'}", REFINES_FROM_COARSE)
     rig = refine_rig(train, T0, refine, frames_per_sequence=calib_frames, select="detector",
                      lidar=lidar)
-    used = rig.frames()
+    used = rig.frames
     T, res = rig.T, rig.result
     summary = {"frames": sum(len(v) for v in used.values()), "samples": len(rig.samples),
                "sequences": [s.name for s in train]}
@@ -222,24 +222,35 @@ def refine_pooled_extrinsics(train, sequences, calib_frames: int = AblationSetti
     return out
 
 
+def _ransac(settings: AblationSettings, cache: dict):
+    from ..lidar.baselines import RansacDetector
+
+    return RansacDetector(settings.method.lidar)
+
+
+def _conv1d(settings: AblationSettings, cache: dict):
+    if "conv1d" not in cache:
+        from ..lidar.baselines import train_conv1d
+        from ..synth import lidar_only_scans
+
+        # Trained on scenes of their own (no split contains them), as in notebook 02.
+        scans, labels = lidar_only_scans(seed=1000, sequences=settings.conv1d_sequences)
+        cache["conv1d"] = train_conv1d(scans, labels, epochs=settings.conv1d_epochs,
+                                       threads=settings.train.threads)
+    return cache["conv1d"]
+
+
+#: The detectors a configuration names (``CONFIGS[...]["detector"]``), each built from the
+#: run's settings and cache: a callable ``points -> (N,) bool`` (None: the geometric
+#: detector of ``run_frame``). The names are the detectors' own (``RansacDetector.name``).
+DETECTORS = {"geometric": None, "ransac": _ransac, "conv1d": _conv1d}
+
+
 def _detector(name: str | None, cache: dict, settings: AblationSettings):
-    if name in (None, "geometric"):
-        return None
-    if name == "ransac":
-        from ..lidar.baselines import RansacDetector
-
-        return RansacDetector(settings.method.lidar)
-    if name == "conv1d":
-        if "conv1d" not in cache:
-            from ..lidar.baselines import train_conv1d
-            from ..synth import lidar_only_scans
-
-            # Trained on scenes of their own (no split contains them), as in notebook 02.
-            scans, labels = lidar_only_scans(seed=1000, sequences=settings.conv1d_sequences)
-            cache["conv1d"] = train_conv1d(scans, labels, epochs=settings.conv1d_epochs,
-                                           threads=settings.train.threads)
-        return cache["conv1d"]
-    raise ValueError(f"detector: unknown {name!r}")
+    build = DETECTORS.get("geometric" if name is None else name, KeyError)
+    if build is KeyError:
+        raise ValueError(f"detector: unknown {name!r} (choose from {', '.join(DETECTORS)})")
+    return None if build is None else build(settings, cache)
 
 
 def config_params(config: dict, method: MethodParams) -> MethodParams:
@@ -319,7 +330,6 @@ def _save_reference(out: Path, name: str, model, train, hist: dict,
 
 def _in_range(meta: dict) -> bool:
     return bool(meta["in_range"])
-
 
 
 def _score(model, data, truth, threads: int, point) -> dict:
@@ -451,7 +461,7 @@ def run_ablation(data_root, settings: AblationSettings | None = None, out=None,
     timing["refine_extrinsics_s"] = time.perf_counter() - t
     truth = _test_truth(splits["test"], refined, s, root)
     run = _Runner(s, splits, refined, truth, timing, out, progress)
-    results = {name: run.config(name) for name in s.configs}
+    results = {name: run.run_config(name) for name in s.configs}
     timing["total_s"] = time.perf_counter() - t_start
     record = {
         "settings": s.to_dict(),
@@ -544,7 +554,7 @@ class _Runner:
             self.timing[f"base_seed{seed}_s"] = hist["seconds"]
         return self.bases[seed]
 
-    def config(self, name: str) -> dict:
+    def run_config(self, name: str) -> dict:
         """One configuration's runs, one per seed, and their summary."""
         s = self.s
         t = time.perf_counter()
@@ -555,7 +565,7 @@ class _Runner:
         table1 = {c for _, c in TABLES["Table 1 (inputs)"]}
         n_seeds = max(int(s.seeds), int(s.table1_seeds or 0)) if name in table1 \
             else int(s.seeds)
-        runs = [self._seed(name, sets, seed) for seed in range(n_seeds)]
+        runs = [self._run_seed(name, sets, seed) for seed in range(n_seeds)]
         result = {"config": CONFIGS[name], "build_seconds": t_build, "runs": runs,
                   "params": config_params(CONFIGS[name], s.method).to_dict(),
                   **_summary(runs)}
@@ -566,7 +576,7 @@ class _Runner:
                   f"{sum(r['train_seconds'] for r in runs):.0f} s training)", flush=True)
         return result
 
-    def _seed(self, name: str, sets: dict, seed: int) -> dict:
+    def _run_seed(self, name: str, sets: dict, seed: int) -> dict:
         """Train one seed's network of ``name`` (fine-tuned from the seed's base network
         when the settings have one), choose its operating point on validation, score it
         on test."""

@@ -13,6 +13,12 @@ import numpy as np
 __all__ = ["Bounds"]
 
 
+#: How far past a bound an iterate may lie and still count as inside it (scaled units
+#: along weak directions, metres for t_z, radians and metres for the trust region):
+#: rounding of the projection, not a margin. refusal_of reads the same tolerance.
+BOUND_TOL = 1e-7
+
+
 class Bounds:
     """The set a correction xi must stay in: along each weak direction (columns of
     ``weak``, scaled units) at most ``weak_max`` steps; t_z of ``[R | nu] T0`` within
@@ -20,7 +26,7 @@ class Bounds:
     ``|nu| <= max_trans`` [m]. Each is convex and holds 0 (the start)."""
 
     def __init__(self, weak, weak_max, scale, tz_bound, t0, max_rot, max_trans,
-                 tol: float = 1e-7):
+                 tol: float = BOUND_TOL):
         self.weak = np.asarray(weak, np.float64) if weak_max is not None else np.zeros((6, 0))
         self.weak_max, self.scale, self.tz_bound = weak_max, np.asarray(scale), tz_bound
         self.t0, self.max_rot, self.max_trans, self.tol = np.asarray(t0), max_rot, max_trans, tol

@@ -40,7 +40,7 @@ from ..data.camera import Calibration
 from ..geometry import check_rigid, xi_to_matrix
 from ..optional import import_torch
 from ..params import LOSSES, RefineParams, resolve
-from .bounds import Bounds
+from .bounds import BOUND_TOL, Bounds
 from .errors import axis_errors, extrinsic_error, perturb
 from .loss import CROP_MARGIN, ROBUST, PackedSamples, distance_transform, pack
 from .objective import Objective, _camera, hausdorff_loss, pack_samples
@@ -102,7 +102,7 @@ def refusal_of(res: RefineResult, refine: RefineParams) -> str | None:
         return (f"it moves {np.abs(res.weak_steps).max():.2f} steps along a weak direction, "
                 f"more than weak_max = {refine.weak_max:g} allows")
     moved = abs(float(res.T[2, 3] - res.T_init[2, 3]))
-    if res.tz_bound_m is not None and moved > res.tz_bound_m + 1e-9:
+    if res.tz_bound_m is not None and moved > res.tz_bound_m + BOUND_TOL:
         return (f"it moves t_z by {100 * moved:.2f} cm, more than the "
                 f"{100 * res.tz_bound_m:.2f} cm that tz_sigmas = {refine.tz_sigmas:g} allows")
     return None
@@ -124,9 +124,13 @@ class RigRefinement:
 
     @property
     def refusal(self) -> str | None:
-        """:func:`refusal_of` the result (None: it may be used, or there is none)."""
-        return None if self.result is None else refusal_of(self.result, self.params)
+        """Why ``T`` must not be used as a refinement (None: it may): :func:`refusal_of`
+        the result, or that there was nothing to refine on."""
+        if self.result is None:
+            return "no sample: nothing was refined, T is the start"
+        return refusal_of(self.result, self.params)
 
+    @property
     def frames(self) -> dict[str, list[int]]:
         """The frames the samples came from, per sequence name."""
         used: dict[str, set[int]] = {}
@@ -135,7 +139,7 @@ class RigRefinement:
         return {k: sorted(v) for k, v in used.items()}
 
 
-def refine_rig(sequences, T_init, params: RefineParams | None = None, *, frames=None,
+def refine_rig(sequences, T_init=None, params: RefineParams | None = None, *, frames=None,
                frames_per_sequence: int | None = None, select: str = "detector",
                lidar=None) -> RigRefinement:
     """Refine one rig's ``T_cam_lidar`` from ``T_init`` on labelled frames of its
@@ -145,15 +149,16 @@ def refine_rig(sequences, T_init, params: RefineParams | None = None, *, frames=
 
     Parameters
     ----------
-    sequences : a Sequence or folder, or several (one rig: their checks are the caller's,
-        :func:`same_rig`).
-    T_init : (4, 4) the start.
+    sequences : a Sequence or folder, or several of one rig (checked, :func:`same_rig`:
+        the camera, and with ``T_init`` None the start too).
+    T_init : (4, 4) the start; None: the sequences' shared coarse extrinsics when every
+        one has them, else their shared ``T_cam_lidar``.
     params : :class:`~smallobs_lite.params.RefineParams` (default: its defaults).
     frames : frame numbers of a single sequence (None: all its labelled frames).
     frames_per_sequence, select, lidar : as :func:`pool_samples`.
 
     Returns a :class:`RigRefinement`; its ``result`` is None when no frame gave a sample.
-    Check its ``refusal`` before using ``T``.
+    Check its ``refusal`` (None: ``T`` may be used) before using ``T``.
 
     Explained in ``notebooks/05_hausdorff_calibration.ipynb``.
     """
@@ -168,6 +173,12 @@ def refine_rig(sequences, T_init, params: RefineParams | None = None, *, frames=
         raise ValueError("frames and frames_per_sequence: give one of them")
     if frames is not None and len(seqs) > 1:
         raise ValueError("frames: several sequences are pooled; use frames_per_sequence")
+    if T_init is None:
+        c = [q.calibration for q in seqs]
+        start = "T_cam_lidar_coarse" if all(x.T_cam_lidar_coarse is not None for x in c) \
+            else "T_cam_lidar"
+        same_rig(c, "refine_rig", names=[str(q.path) for q in seqs], start=start)
+        T_init = getattr(c[0], start)
     if len(seqs) > 1 or frames_per_sequence is not None:
         samples = pool_samples(seqs, frames_per_sequence=frames_per_sequence, select=select,
                                T_init=T_init, params=p, lidar=lidar)
@@ -219,7 +230,8 @@ def refine_extrinsics(samples, calib: Calibration, T_init=None,
         default cost, ``"saturating-l1"``, resists a small shift of the edges with slope 1
         per point, as the obstacle term pulls; ``"geman-mcclure"`` is flat near the
         boundary, so a few mis-paired obstacle points can bend the result unopposed.
-    min_shift_px : directions of the correction along which a step of 0.1 deg / 2 cm moves
+    min_shift_px : directions of the correction along which one step (``params.OBSERVE_STEP``,
+        0.1 deg / 2 cm) moves
         no point by this many pixels (:func:`observability` at ``T_init``, edge points
         measured along the road boundary's normal) are *weak*: the points cannot fix them
         to that tolerance (obstacles on the road ahead leave roll about the optical axis
@@ -329,15 +341,13 @@ def _trim(samples, calib, T, trim_px: float):
     return out, dropped
 
 
-
-
-def _bounds_of(packed, edges, calib, T0, p: RefineParams, flags: list):
-    """The observability at ``T0`` and the bounds it sets (weak directions, t_z, the trust
-    region), each bound named in ``flags``."""
+def _bounds_of(packed, edges, calib, T0, p: RefineParams):
+    """The observability at ``T0``, the bounds it sets (weak directions, t_z, the trust
+    region), the bound on t_z [m] (None: none) and a flag line naming each bound."""
     ob = observability(packed, calib, T0, min_shift_px=p.min_shift_px, edges=edges)
     how = "left free" if p.weak_max is None else \
         "kept at T_init" if p.weak_max == 0 else f"within {p.weak_max:g} steps of T_init"
-    flags += [f"unobservable ({how}): {d}" for d in ob.unobservable]
+    flags = [f"unobservable ({how}): {d}" for d in ob.unobservable]
     t0 = T0[:3, 3]
     # t_z of T = [R | nu] T0 is (R t0 + nu)_z: near xi = 0 its gradient in xi is g.
     sigma_tz = ob.sigma_of([0.0, 0.0, 1.0, t0[1], -t0[0], 0.0])
@@ -348,7 +358,7 @@ def _bounds_of(packed, edges, calib, T0, p: RefineParams, flags: list):
                      "px)")
     bounds = Bounds(ob.weak, p.weak_max, ob.scale, tz_bound, t0, np.radians(p.max_rot_deg),
                     p.max_trans_m)
-    return ob, bounds, tz_bound
+    return ob, bounds, tz_bound, flags
 
 
 class _Loss:
@@ -386,7 +396,7 @@ class _Minibatches:
         self.n, self.batch, self.rng = n, batch, rng
         self.order: list[int] = []
 
-    def next(self):
+    def weights(self):
         if self.batch is None or self.batch >= self.n:
             return None
         torch = import_torch()
@@ -407,7 +417,8 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
     torch.manual_seed(p.seed)
     rng = np.random.default_rng(p.seed)
     packed, edges = pack(good, width, height, getattr(calib, "distortion", None))
-    ob, bounds, tz_bound = _bounds_of(packed, edges, calib, T0, p, flags)
+    ob, bounds, tz_bound, bound_flags = _bounds_of(packed, edges, calib, T0, p)
+    flags += bound_flags
     objective_at = _Loss(obj, packed, edges, K, T0, ob, p.prior)
     full_loss = objective_at.full
     nu = torch.zeros(3, dtype=torch.float64, requires_grad=True)
@@ -430,7 +441,7 @@ def _refine(good, calib, T0, p: RefineParams, obj: Objective, flags: list) -> Re
     lr_trans_on = lr_trans
     for it in range(1, max_iters + 1):
         trans_group["lr"] = 0.0 if it <= switch else lr_trans_on
-        batch_loss = objective_at(torch.cat([nu, omega]), minibatches.next())
+        batch_loss = objective_at(torch.cat([nu, omega]), minibatches.weights())
         opt.zero_grad()
         batch_loss.backward()
         if not (torch.isfinite(nu.grad).all() and torch.isfinite(omega.grad).all()):

@@ -136,7 +136,6 @@ def range_image(points, n_rings: int = 16, columns: int = RANGE_IMAGE_COLUMNS):
     return feat, cell
 
 
-
 class RingConv1D:
     """Factory for the small 1-D CNN: each ring is a circular sequence of azimuth bins."""
 

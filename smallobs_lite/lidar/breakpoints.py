@@ -307,6 +307,7 @@ def _breakpoint_rule(az, d, start, end, theta, d_th, gap_factor, suppress_echoes
         G[echo] = 0
     return G, G_raw, evaluated
 
+
 def scan_for(points, params: LidarParams, rs: RingScan | None = None) -> RingScan:
     """``rs`` when it was made with ``params``' breakpoint fields, else a new ring scan.
 

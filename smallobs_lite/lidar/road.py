@@ -171,7 +171,8 @@ def plane_candidates(points, params: LidarParams) -> tuple[np.ndarray, np.ndarra
     return xyz, near
 
 
-def ground_plane(points, params: LidarParams | None = None, **overrides) -> np.ndarray | None:
+def ground_plane(points, params: LidarParams | None = None, *, stacklevel: int = 2,
+                 **overrides) -> np.ndarray | None:
     """RANSAC ground plane ``(a, b, c, d)``, unit normal pointing up, of the low points
     (below the sensor) within ``params.plane_radius`` metres, with inlier distance
     ``plane_distance`` and ``plane_iterations`` hypotheses (:func:`fit_plane_ransac`:
@@ -182,10 +183,11 @@ def ground_plane(points, params: LidarParams | None = None, **overrides) -> np.n
     frame). The result is then checked (:func:`check_ground_plane`: tilt and sensor
     height): an implausible plane is refused with a warning, and None is returned.
 
-    Returns None when fewer than 50 candidate points exist or the plane is refused; the
-    stage then runs without the height gate and the plane-based road estimates find no
-    road (``run_frame`` reports it in its diagnostics). Height above the ground of a
-    point p is ``p @ (a, b, c) + d``.
+    Returns None when fewer than MIN_PLANE_POINTS (50) candidate points exist or the plane
+    is refused; the stage then runs without the height gate and the plane-based road
+    estimates find no road (``run_frame`` reports it in its diagnostics). Height above the
+    ground of a point p is ``p @ (a, b, c) + d``. ``stacklevel``: where the refusal's
+    warning points (2: the caller).
 
     Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
     """
@@ -197,12 +199,13 @@ def ground_plane(points, params: LidarParams | None = None, **overrides) -> np.n
         plane, _ = fit_plane_ransac(xyz[near], prm.plane_distance, prm.plane_iterations,
                                     max_tilt_deg=prm.plane_max_tilt_deg)
     except ValueError as exc:
-        warnings.warn(f"ground_plane: {exc} -- refused, no plane used", stacklevel=2)
+        warnings.warn(f"ground_plane: {exc} -- refused, no plane used",
+                      stacklevel=stacklevel)
         return None
     problems = check_ground_plane(plane, prm)
     if problems:
         warnings.warn("ground_plane: " + "; ".join(problems) + " -- refused, no plane used",
-                      stacklevel=2)
+                      stacklevel=stacklevel)
         return None
     return plane
 
@@ -426,7 +429,7 @@ def plane_needed(params: LidarParams) -> bool:
     return params.max_height is not None or ROAD_METHODS[params.road].needs_plane
 
 
-def isolate_road(points, params: LidarParams, *, rs: RingScan | None = None,
+def isolate_road(points, params: LidarParams | None = None, *, rs: RingScan | None = None,
                  label: np.ndarray | None = None, calib=None,
                  timings: dict | None = None) -> tuple[np.ndarray | None, np.ndarray]:
     """The road isolation stage as :func:`smallobs_lite.pipeline.run_frame` runs it: the
@@ -440,8 +443,10 @@ def isolate_road(points, params: LidarParams, *, rs: RingScan | None = None,
     """
     import time
 
+    params = resolve(LidarParams, params, {})
     t0 = time.perf_counter()
-    plane = ground_plane(points, params) if plane_needed(params) else None
+    # stacklevel: a refused plane's warning names isolate_road's caller (run_frame)
+    plane = ground_plane(points, params, stacklevel=3) if plane_needed(params) else None
     t1 = time.perf_counter()
     road = road_mask(points, params, rs=rs, plane=plane, label=label, calib=calib)
     if timings is not None:

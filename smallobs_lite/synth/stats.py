@@ -25,7 +25,6 @@ __all__ = ["obstacle_visibility", "summarise_visibility", "obstacle_contrast",
            "world_statistics", "format_world_statistics"]
 
 
-
 def obstacle_visibility(seq_dir, min_pixels: int = 1) -> list[dict]:
     """One row per (frame, obstacle instance visible in the image).
 

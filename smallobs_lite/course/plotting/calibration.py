@@ -101,7 +101,7 @@ def road_edges(ax, image: np.ndarray, label: np.ndarray, points: np.ndarray,
 
 def observability_bars(analyses: dict, min_shift_px: float, figsize=(12, 3.4)):
     """Chapter 05's observability figure: for each analysis (``{name: Observability}``),
-    the largest point shift [px] per 0.1 deg / 2 cm step along each singular direction
+    the largest point shift [px] per step (``params.OBSERVE_STEP``) along each singular direction
     (left), and the 1-sigma per pixel of noise of each axis of the correction (right, log
     scale, [deg] for rotations and [cm] for translations).
 
