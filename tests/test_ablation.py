@@ -354,13 +354,13 @@ def test_every_configured_detector_is_in_the_table_under_its_own_name():
     """The ablation's detectors are one table (issue: one detector contract): each
     configuration's name is in it, each built detector records the same name, and an
     unknown name is refused by name."""
-    from smallobs_lite.ablation.run import DETECTORS, _detector
+    from smallobs_lite.ablation.run import DETECTORS, build_detector
     from smallobs_lite.ablation.settings import CONFIGS
     from smallobs_lite.lidar.baselines import Conv1DDetector, RansacDetector
 
     assert {c.get("detector", "geometric") for c in CONFIGS.values()} <= set(DETECTORS)
     assert {RansacDetector.name, Conv1DDetector.name} == set(DETECTORS) - {"geometric"}
-    assert _detector(None, {}, AblationSettings()) is None
-    assert _detector("ransac", {}, AblationSettings()).name == "ransac"
+    assert build_detector(None, AblationSettings()) is None
+    assert build_detector("ransac", AblationSettings()).name == "ransac"
     with pytest.raises(ValueError, match="detector: unknown 'loam'.*geometric, ransac"):
-        _detector("loam", {}, AblationSettings())
+        build_detector("loam", AblationSettings())

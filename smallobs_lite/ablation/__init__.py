@@ -37,6 +37,8 @@ from .report import CURVE_LEVELS, SUBSETS, curve_thresholds, format_tables, row_
 from .run import (
     BANDS,
     CALIBRATIONS,
+    DETECTORS,
+    build_detector,
     config_inputs,
     config_params,
     instance_distance,
@@ -62,4 +64,4 @@ __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
            "CALIBRATIONS", "instance_distance", "config_params", "config_inputs",
            "instance_meta", "instance_identity", "reference_coverage", "row_interval",
            "curve_thresholds", "SUBSETS", "CURVE_LEVELS", "BANDS", "unpack_bits", "METRICS",
-           "SPLIT_METRICS"]
+           "SPLIT_METRICS", "DETECTORS", "build_detector"]

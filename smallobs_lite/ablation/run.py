@@ -21,7 +21,8 @@ from .settings import CONFIGS, METRICS, SPLIT_METRICS, TABLES, AblationSettings,
 
 __all__ = ["run_ablation", "refine_split_extrinsics", "refine_pooled_extrinsics",
            "CALIBRATIONS", "instance_distance", "config_params", "config_inputs",
-           "instance_meta", "instance_identity", "reference_coverage", "BANDS"]
+           "instance_meta", "instance_identity", "reference_coverage", "BANDS", "DETECTORS",
+           "build_detector"]
 
 
 def instance_distance(seq, k: int):
@@ -246,7 +247,11 @@ def _conv1d(settings: AblationSettings, cache: dict):
 DETECTORS = {"geometric": None, "ransac": _ransac, "conv1d": _conv1d}
 
 
-def _detector(name: str | None, cache: dict, settings: AblationSettings):
+def build_detector(name: str | None, settings: AblationSettings, cache: dict | None = None):
+    """The detector a configuration names, from :data:`DETECTORS` (None: the geometric
+    one), built with the run's ``settings``; ``cache`` keeps a trained one for the next
+    configuration. An unknown name is refused."""
+    cache = {} if cache is None else cache
     build = DETECTORS.get("geometric" if name is None else name, KeyError)
     if build is KeyError:
         raise ValueError(f"detector: unknown {name!r} (choose from {', '.join(DETECTORS)})")
@@ -275,7 +280,7 @@ def config_inputs(config: dict, seqs, settings: AblationSettings, refined: dict,
         ext = {name: np.asarray(e["T"]) for name, e in refined.items()}
     elif ext == "calib":  # each sequence's calib.json (synthetic: the true extrinsics)
         ext = None
-    det = _detector(kw.pop("detector", None), cache, settings)
+    det = build_detector(kw.pop("detector", None), settings, cache)
     kw.pop("sigma", None)
     data = build_set(seqs, kw.pop("input"), config_params(config, settings.method),
                      factor=settings.train.factor, extrinsics=ext, detector=det,
