@@ -387,3 +387,22 @@ def test_vectorised_road_estimates_equal_their_per_ring_loops(seed):
         assert np.array_equal(g, w)
     # The comparison saw curbs: both found on some rings (wide band), one side on others.
     assert want[2].any() if seed % 2 else (want[0] < np.radians(60)).any() and not want[2].all()
+
+
+def test_ring_scan_prev_is_the_circular_predecessor_and_bears_an_empty_ring():
+    """RingScan.prev, which the curb search reads: each position's previous return in its
+    ring, the first wrapping to the last; a ring without returns (start == end, here
+    appended after the last) is skipped instead of indexing past the end."""
+    import dataclasses
+
+    from smallobs_lite.data.paths import sample_sequence
+
+    rs = ring_scan(sample_sequence("test", 0).read_frame(0).points)
+    want = np.arange(rs.index.size) - 1
+    for a, b in zip(rs.start, rs.end, strict=True):
+        want[a] = b - 1
+    np.testing.assert_array_equal(rs.prev, want)
+    n = rs.index.size
+    padded = dataclasses.replace(rs, start=np.append(rs.start, n), end=np.append(rs.end, n),
+                                 ring_ids=np.append(rs.ring_ids, 99))
+    np.testing.assert_array_equal(padded.prev, want)

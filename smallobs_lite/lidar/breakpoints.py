@@ -89,7 +89,8 @@ class RingScan:
     def prev(self) -> np.ndarray:
         """(M,) int64 position of the previous return in the ring (circular)."""
         prev = np.arange(-1, self.index.size - 1, dtype=np.int64)
-        prev[self.start] = self.end - 1
+        nonempty = self.end > self.start  # an empty ring has no first return to wrap
+        prev[self.start[nonempty]] = self.end[nonempty] - 1
         return prev
 
 

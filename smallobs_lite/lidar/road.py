@@ -53,9 +53,7 @@ def _curb_bounds(rs: RingScan, height: np.ndarray | None, max_span: float,
     # All rings at once: positions are grouped by ring, so "the previous return" is the
     # previous position, wrapping to the ring's last one at its first.
     ring_of = rs.ring_of
-    prev = np.arange(rs.index.size) - 1
-    nonempty = rs.end > rs.start
-    prev[rs.start[nonempty]] = rs.end[nonempty] - 1
+    prev = rs.prev
     c_prev = at_curb[prev] if prev.size else at_curb
     lc = np.flatnonzero((G < 0) & ~in_small & at_curb & (az > 0) & (az < max_azimuth))
     rc = np.flatnonzero((G > 0) & ~in_small & c_prev & (az < 0) & (az > -max_azimuth))
