@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # smallobs_lite set-up: creates (or reuses) ./.venv from environment.txt, then
 #   bash setup.sh lab  [jupyter args]   opens the course (JupyterLab on notebooks/)
-#   bash setup.sh test [pytest args]    runs the whole test suite
+#   bash setup.sh test [pytest args]    runs the whole test suite (on every core)
 #   bash setup.sh env                   only sets up the environment
 # Idempotent: a second run reinstalls nothing unless environment.txt or pyproject.toml
 # changed. Environment variables: PYTHON (interpreter, default python3), SMALLOBS_VENV
@@ -108,5 +108,8 @@ case "$MODE" in
     # JupyterLab refuses to start as root (containers, cloud machines) without this flag.
     [ "$(id -u)" = 0 ] && extra+=(--allow-root)
     exec "$VENV/bin/jupyter" lab --notebook-dir="$ROOT/notebooks" "${extra[@]}" "$@" ;;
-  test) exec "$VPY" -m pytest "$@" ;;
+  test)
+    # One worker per core (SMALLOBS_TEST_WORKERS=N to choose; 0 runs in this process);
+    # idle workers take the slowest waiting tests from a busy one (worksteal).
+    exec "$VPY" -m pytest -n "${SMALLOBS_TEST_WORKERS:-auto}" --dist worksteal "$@" ;;
 esac

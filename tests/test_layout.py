@@ -175,7 +175,7 @@ def test_the_method_imports_without_the_optional_dependencies():
 
 #: Import name -> the pyproject extra that provides it ("" = a core dependency).
 PROVIDED_BY = {"numpy": "", "scipy": "", "cv2": "", "tqdm": "", "pypcd4": "", "torch": "torch",
-               "open3d": "synth", "libusb_package": "synth", "numba": "fast",
+               "open3d": "synth", "libusb_package": "synth", "filelock": "synth", "numba": "fast",
                "matplotlib": "course", "plotly": "course", "ipywidgets": "course",
                "IPython": "course", "nbformat": "course", "nbclient": "course"}
 

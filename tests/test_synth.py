@@ -209,6 +209,34 @@ def test_course_data_generates_once_then_reuses(tmp_path, monkeypatch):
     assert len(load_sequence(root / "test" / "syn_tiny")) == 3
 
 
+def test_course_data_waits_for_another_process_generating_it(tmp_path):
+    """Two callers at once (two notebooks, two test workers): the second waits on the lock
+    while the first generates, then reuses the set instead of generating it again."""
+    import subprocess
+    import sys
+
+    from filelock import FileLock
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    root = cache / "tiny-seed0"
+    env = {**os.environ, "SMALLOBS_CACHE": str(cache)}
+    with FileLock(str(cache / ".tiny-seed0.lock")):
+        proc = subprocess.Popen(
+            [sys.executable, "-c", "from smallobs_lite.synth.course import course_data; "
+             "print(course_data('tiny', progress=False), flush=True)"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        first = proc.stdout.readline()
+        assert "another process is generating it" in first, first + proc.stderr.read()
+        assert not root.exists()  # the waiting caller has not started its own
+        generate(root, preset="tiny", seed=0, progress=False)  # as the lock's holder
+        stamp = (root / "MANIFEST.sha256").stat().st_mtime_ns
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-2000:]
+    assert out.strip() == str(root)
+    assert (root / "MANIFEST.sha256").stat().st_mtime_ns == stamp  # reused
+
+
 def test_rig_geometry_matches_the_ring_distances():
     """At a 1.75 m roof mount the lowest rings meet the road at 6.5, 7.6, 9.0 ... 33 m, and
     at 50 m the lowest ring still above the road (-1 deg) is 0.88 m up: no 15 cm obstacle

@@ -17,10 +17,28 @@ def course_data(preset: str = "course", seed: int = 0, progress: bool = True) ->
 
     A complete earlier generation (its MANIFEST.sha256 present) by the same generator
     version is reused as is; one by another version is replaced (its worlds differ).
+    Callers in other processes (two notebooks opened at once, the test suite's workers)
+    wait on a lock file beside the set while one of them generates it, then reuse it.
     """
-    from .generate import GENERATOR_VERSION, generate
+    from filelock import FileLock, Timeout
 
     root = cache_root() / f"{preset}-seed{seed}"
+    root.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(root.parent / f".{root.name}.lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        print(f"{root}: another process is generating it; waiting for it to finish")
+        lock.acquire()
+    try:
+        return _generate_once(root, preset, seed, progress)
+    finally:
+        lock.release()
+
+
+def _generate_once(root: Path, preset: str, seed: int, progress: bool) -> Path:
+    from .generate import GENERATOR_VERSION, generate
+
     if (root / "MANIFEST.sha256").is_file():
         found = _generator_version(root)
         if found == GENERATOR_VERSION:
