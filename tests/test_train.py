@@ -19,6 +19,28 @@ def test_downscale_keeps_single_pixel_anchors():
     assert downscale_max(m, 4)[1, 0] == 1.0 and downscale_max(m, 4).sum() == 1.0
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8])
+def test_downscale_max_is_the_block_maximum(dtype):
+    """Each output pixel is the maximum of its factor x factor block (NaN wins, as in
+    numpy's max); the rows and columns beyond the last whole block are dropped."""
+    rng = np.random.default_rng(3)
+    m = (rng.random((37, 53)) * 200).astype(dtype)
+    if dtype == np.float32:
+        m[5, 7] = np.nan
+    for f in (1, 2, 3, 4, 5):
+        h, w = 37 // f, 53 // f
+        want = np.array([[m[r * f:(r + 1) * f, c * f:(c + 1) * f].max() for c in range(w)]
+                         for r in range(h)], dtype=dtype)
+        got = downscale_max(m, f)
+        assert got.dtype == m.dtype and got.shape == (h, w)
+        assert got.tobytes() == want.tobytes(), f
+    assert not np.shares_memory(downscale_max(m, 1), m)  # a new map, as for any factor
+    with pytest.raises(ValueError, match="factor"):
+        downscale_max(m, 0)
+    with pytest.raises(ValueError, match="2-D"):
+        downscale_max(m[None], 2)
+
+
 def test_inputs_are_label_free_and_shaped():
     train = build_set(load_split(samples_root(), "train"), "rgb+cm", factor=8)
     assert train.x.shape[1:] == (4, 90, 160) and train.y.shape[1:] == (90, 160)
