@@ -60,20 +60,15 @@ def make_sequence(tmp_path):
     return make
 
 
-@pytest.fixture(scope="session")
-def course_root():
-    """The course data set (made once per test session, or reused from the cache)."""
+@pytest.fixture(scope="session", autouse=True)
+def course_data_first(request):
+    """The course data set, made before any notebook runs (as `python -m smallobs_lite
+    course-data` makes it for a learner): no notebook cell waits for the generator, so
+    the per-cell limits measure the chapters, not the data. With several workers
+    (pytest-xdist) each asks at its first test; ``course_data``'s lock makes one of them
+    generate the set while the others wait, so that no test runs beside the generator."""
+    if not any(item.get_closest_marker("notebook") for item in request.session.items):
+        return None
     from smallobs_lite.synth.course import course_data
 
     return course_data(progress=False)
-
-
-@pytest.fixture(autouse=True)
-def course_data_first(request):
-    """The course data set, made before a notebook runs (as `python -m smallobs_lite
-    course-data` makes it for a learner): no notebook cell waits for the generator, so
-    the per-cell limits measure the chapters, not the data. Made on first need, so that
-    with several workers (pytest-xdist) the others run other tests meanwhile;
-    ``course_data``'s lock makes one of them generate it."""
-    if request.node.get_closest_marker("notebook"):
-        request.getfixturevalue("course_root")

@@ -36,6 +36,9 @@ LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 600}
 FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json",
                 "application/vnd.jupyter.widget-view+json"}
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
+#: Per cell [s]: what nbclient waits before it calls a cell hung. Chapter 06's training
+#: cell (121 s idle) may take its notebook's whole limit: beside the suite's other worker
+#: the chapter ran 1.9x its idle time (349 s against 182 s); other cells have the default.
 CELL_TIMEOUT_S = 300
 
 
@@ -67,13 +70,13 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     of the run's or names its source."""
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=CELL_TIMEOUT_S,
+    limit = LIMIT_S.get(path.name, LIMIT_S["default"])
+    client = NotebookClient(nb, timeout=max(CELL_TIMEOUT_S, limit),
                             kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
     t0 = time.perf_counter()
     client.execute()
     elapsed = time.perf_counter() - t0
-    limit = LIMIT_S.get(path.name, LIMIT_S["default"])
     print(f"{path.name}: {elapsed:.1f} s")
     assert elapsed <= limit, f"{path.name} took {elapsed:.0f} s, limit {limit} s"
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
