@@ -109,7 +109,20 @@ case "$MODE" in
     [ "$(id -u)" = 0 ] && extra+=(--allow-root)
     exec "$VENV/bin/jupyter" lab --notebook-dir="$ROOT/notebooks" "${extra[@]}" "$@" ;;
   test)
-    # One worker per core (SMALLOBS_TEST_WORKERS=N to choose; 0 runs in this process);
-    # idle workers take the slowest waiting tests from a busy one (worksteal).
-    exec "$VPY" -m pytest -n "${SMALLOBS_TEST_WORKERS:-auto}" --dist worksteal "$@" ;;
+    workers=${SMALLOBS_TEST_WORKERS:-auto}
+    [ "$workers" = 0 ] && exec "$VPY" -m pytest "$@"
+    # Two passes. The tests that execute no notebook share the cores (pytest-xdist, one
+    # worker per core or SMALLOBS_TEST_WORKERS; idle workers take waiting tests from a busy
+    # one). Then the notebooks, one at a time and alone on the machine, as a learner runs
+    # them: their wall-clock limits measure the chapters (beside a second worker, chapter
+    # 05 twice stood still for 300 s after its widget cell). Exit status 5 (no test
+    # selected, e.g. -k geometry in the notebook pass) counts as success when the other
+    # pass ran tests.
+    set +e
+    "$VPY" -m pytest -n "$workers" --dist worksteal -m "not notebook" "$@"; first=$?
+    "$VPY" -m pytest -m notebook "$@"; second=$?
+    set -e
+    if [ $first = 5 ] && [ $second = 5 ]; then exit 5; fi
+    for rc in $first $second; do [ $rc = 0 ] || [ $rc = 5 ] || exit $rc; done
+    exit 0 ;;
 esac

@@ -37,7 +37,7 @@ FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json",
                 "application/vnd.jupyter.widget-view+json"}
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 #: Per cell [s]: what nbclient waits before it calls a cell hung. Chapter 06's training
-#: cell (121 s idle) may take its notebook's whole limit: beside the suite's other worker
+#: cell (121 s idle) may take its notebook's whole limit: beside other tests (pytest -n 2)
 #: the chapter ran 1.9x its idle time (349 s against 182 s); other cells have the default.
 CELL_TIMEOUT_S = 300
 
