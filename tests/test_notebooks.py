@@ -14,8 +14,8 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
+from .notebook_client import CourseNotebookClient
 from .prose_numbers import unsourced_numbers
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
@@ -37,8 +37,10 @@ FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json",
                 "application/vnd.jupyter.widget-view+json"}
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 #: Per cell [s]: what nbclient waits before it calls a cell hung. Chapter 06's training
-#: cell (121 s idle) may take its notebook's whole limit: beside other tests (pytest -n 2)
-#: the chapter ran 1.9x its idle time (349 s against 182 s); other cells have the default.
+#: cell (121 s idle) may take its notebook's whole limit: beside other tests (pytest -n 2,
+#: as `bash setup.sh test` runs them) the chapter ran 1.9x its idle time (349 s against
+#: 182 s); other cells have the default. A wait for the kernel is sliced
+#: (tests/notebook_client.py), so a missed wake-up does not cost a whole cell timeout.
 CELL_TIMEOUT_S = 300
 
 
@@ -63,7 +65,7 @@ def test_committed_without_outputs(path):
 
 @pytest.mark.notebook
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_runs(path, tmp_path, monkeypatch):
+def test_notebook_runs(path, tmp_path, monkeypatch, course_data_first):
     """Top to bottom in a fresh kernel with the inline backend, as JupyterLab runs it:
     every cell that draws must leave an image (a figure that raised, was closed or went to
     another backend shows nothing to the learner), and every number in the prose is one
@@ -71,9 +73,9 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = nbformat.read(path, as_version=4)
     limit = LIMIT_S.get(path.name, LIMIT_S["default"])
-    client = NotebookClient(nb, timeout=max(CELL_TIMEOUT_S, limit),
-                            kernel_name="python3",
-                            resources={"metadata": {"path": str(tmp_path)}})
+    client = CourseNotebookClient(nb, timeout=max(CELL_TIMEOUT_S, limit),
+                                  kernel_name="python3",
+                                  resources={"metadata": {"path": str(tmp_path)}})
     t0 = time.perf_counter()
     client.execute()
     elapsed = time.perf_counter() - t0
@@ -109,8 +111,8 @@ def test_every_chapter_starts_with_the_one_setup_cell(path):
 
 
 def _execute(nb, cwd, timeout=CELL_TIMEOUT_S):
-    client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                            resources={"metadata": {"path": str(cwd)}})
+    client = CourseNotebookClient(nb, timeout=timeout, kernel_name="python3",
+                                  resources={"metadata": {"path": str(cwd)}})
     client.execute()
     return nb
 
@@ -131,7 +133,7 @@ STUDENT_NOTEBOOKS = [p for p in NOTEBOOKS if any(
 @pytest.mark.notebook
 @pytest.mark.parametrize("path", STUDENT_NOTEBOOKS, ids=lambda p: p.name)
 def test_student_copy_runs_and_reports_not_attempted(path, student_copy_dir, tmp_path,
-                                                     monkeypatch):
+                                                     monkeypatch, course_data_first):
     """The student version (stubs in place of solutions) runs top to bottom; every checker
     says "not attempted". Chapters that train shorten their runs (SMALLOBS_QUICK)."""
     monkeypatch.setenv("MPLBACKEND", "Agg")

@@ -18,9 +18,10 @@ import time
 from pathlib import Path
 
 import nbformat
-from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from tests.notebook_client import CourseNotebookClient  # noqa: E402 - after the path
 
 
 def main(argv=None) -> int:
@@ -41,8 +42,8 @@ def main(argv=None) -> int:
     for p in paths:
         nb = nbformat.read(p, as_version=4)
         with tempfile.TemporaryDirectory() as cwd:
-            client = NotebookClient(nb, timeout=900, kernel_name="python3",
-                                    resources={"metadata": {"path": cwd}})
+            client = CourseNotebookClient(nb, timeout=900, kernel_name="python3",
+                                          resources={"metadata": {"path": cwd}})
             t0 = time.perf_counter()
             try:
                 client.execute()
