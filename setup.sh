@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # smallobs_lite set-up: creates (or reuses) ./.venv from environment.txt, then
 #   bash setup.sh lab  [jupyter args]   opens the course (JupyterLab on notebooks/)
-#   bash setup.sh test [pytest args]    runs the whole test suite (in two passes)
+#   bash setup.sh test [pytest args]    runs the whole test suite, on every core
 #   bash setup.sh env                   only sets up the environment
 # Idempotent: a second run reinstalls nothing unless environment.txt or pyproject.toml
 # changed. Environment variables: PYTHON (interpreter, default python3), SMALLOBS_VENV
 # (venv folder, default ./.venv), SMALLOBS_TORCH (torch requirement, default
 # torch==2.13.0; pick a CPU wheel index with PIP_EXTRA_INDEX_URL where you have one),
-# SMALLOBS_TEST_WORKERS (workers of the test pass without notebooks, default auto; 0: one
-# pass in one process).
+# SMALLOBS_TEST_WORKERS (pytest-xdist workers of the test command, default auto: one per
+# core; 0: one pytest process).
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -113,18 +113,7 @@ case "$MODE" in
   test)
     workers=${SMALLOBS_TEST_WORKERS:-auto}
     [ "$workers" = 0 ] && exec "$VPY" -m pytest "$@"
-    # Two passes. The tests that execute no notebook share the cores (pytest-xdist, one
-    # worker per core or SMALLOBS_TEST_WORKERS; idle workers take waiting tests from a busy
-    # one). Then the notebooks, one at a time and alone on the machine, as a learner runs
-    # them: their wall-clock limits measure the chapters (beside a second worker, chapter
-    # 05 stood still for 300 s after its widget cell in 3 of 5 runs). Exit status 5 (no test
-    # selected, e.g. -k geometry in the notebook pass) counts as success when the other
-    # pass ran tests.
-    set +e
-    "$VPY" -m pytest -n "$workers" --dist worksteal -m "not notebook" "$@"; first=$?
-    "$VPY" -m pytest -m notebook "$@"; second=$?
-    set -e
-    if [ $first = 5 ] && [ $second = 5 ]; then exit 5; fi
-    for rc in $first $second; do [ $rc = 0 ] || [ $rc = 5 ] || exit $rc; done
-    exit 0 ;;
+    # One worker per core (pytest-xdist) or SMALLOBS_TEST_WORKERS; idle workers take
+    # waiting tests from a busy one. The notebooks are collected first (tests/conftest.py).
+    exec "$VPY" -m pytest -n "$workers" --dist worksteal "$@" ;;
 esac

@@ -60,15 +60,20 @@ def make_sequence(tmp_path):
     return make
 
 
-@pytest.fixture(scope="session", autouse=True)
-def course_data_first(request):
-    """The course data set, made before any notebook runs (as `python -m smallobs_lite
-    course-data` makes it for a learner): no notebook cell waits for the generator, so
-    the per-cell limits measure the chapters, not the data. With several workers
-    (pytest-xdist) each asks at its first test; ``course_data``'s lock makes one of them
-    generate the set while the others wait, so that no test runs beside the generator."""
-    if not any(item.get_closest_marker("notebook") for item in request.session.items):
-        return None
+@pytest.fixture(scope="session")
+def course_data_first():
+    """The course data set, made before a notebook runs (as `python -m smallobs_lite
+    course-data` makes it for a learner): no notebook cell waits for the generator, so a
+    chapter's limit measures the chapter, not the data. Each pytest-xdist worker asks
+    before its first notebook; ``course_data``'s lock makes one of them generate the set
+    while another waits, and the others go on with tests that need no course data."""
     from smallobs_lite.synth.course import course_data
-
     return course_data(progress=False)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The notebooks first: they are the longest tests (chapter 06 about 3 min), and
+    started first on one worker they leave the short ones to fill the other workers'
+    time (pytest-xdist's worksteal takes waiting tests from the end of a busy worker's
+    queue), instead of ending the run alone."""
+    items.sort(key=lambda item: item.get_closest_marker("notebook") is None)
