@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 
 __all__ = ["run_bench", "bench_synth", "bench_lidar", "bench_temporal", "bench_widgets",
-           "bench_segmenter", "median_time", "bench_first_call"]
+           "bench_segmenter", "bench_training_blocks", "median_time", "bench_first_call"]
 
 
 def median_time(fn, repeats: int = 30, warmup: int = 3) -> float:
@@ -64,9 +64,19 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
                 repeats)
         # The path users run by default: ground plane, road estimate and all (the full
         # sweep's room has no asphalt, and run_frame says so: not what is timed here).
+        stages: dict[str, list[float]] = {}
+
+        def timed(p=pts, stages=stages):
+            for k, v in run_frame(p).timings.items():
+                stages.setdefault(k, []).append(v * 1e-3)
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            out[f"{name}_run_frame"] = median_time(lambda p=pts: run_frame(p), repeats)
+            out[f"{name}_run_frame"] = median_time(timed, repeats)
+        # Where run_frame's time goes: its own per-stage timings, over the same calls.
+        for k, v in stages.items():
+            if k != "total":
+                out[f"{name}_stage_{k}"] = float(np.median(v))
         out[f"{name}_loop"] = median_time(lambda p=pts: breakpoints_loop(p), 5, 1)
         out[f"{name}_ransac"] = median_time(lambda p=pts: ransac_obstacles(p, road="none"),
                                             max(3, repeats // 5), 1)
@@ -268,6 +278,74 @@ def _bench_segmenter(frames: int, repeats: int, threads: int) -> dict[str, float
     return out
 
 
+def bench_training_blocks(repeats: int = 5, threads: int | None = None
+                          ) -> list[tuple[str, str, float]]:
+    """Where one training step of the recipe goes, block by block: the forward and
+    backward pass of each block of the network (``enc0`` .. ``enc3``, ``dec0`` .. ``dec2``,
+    ``head``) on the input it gets in the recipe's step (``TrainParams``: its batch of
+    crops, its widths), then ``between blocks`` (pooling, upsampling, concatenation, the
+    loss and the optimiser: the step's median less the blocks'), then the whole ``step``.
+
+    Returns
+    -------
+    list of ``(name, shape, seconds)``: ``shape`` is the block's input ``CxHxW`` (empty for
+    the last two rows); medians over ``repeats`` calls, ``threads`` torch threads (default
+    ``optional.SEGMENTER_THREADS``).
+    """
+    import torch
+
+    from .optional import SEGMENTER_THREADS, torch_threads
+    from .params import TrainParams
+    from .segmenter.model import build_model, class_weights, train_step
+
+    tp = TrainParams()
+    with torch_threads(SEGMENTER_THREADS if threads is None else threads):
+        torch.manual_seed(0)
+        model = build_model(4, tp).train()
+        ch, cw = tp.crop or (180, 320)
+        xb, yb = torch.rand(tp.batch, 4, ch, cw), torch.randint(0, 3, (tp.batch, ch, cw))
+        blocks = [(f"enc{i}", b) for i, b in enumerate(model.enc)] + [
+            (f"dec{i}", b) for i, b in enumerate(model.dec)] + [("head", model.head)]
+        shapes: dict[str, tuple] = {}
+
+        def keep_shape(name):
+            def hook(module, inputs, output):  # returns None: the output is unchanged
+                shapes[name] = tuple(inputs[0].shape)
+            return hook
+
+        hooks = [b.register_forward_hook(keep_shape(n)) for n, b in blocks]
+        model(xb)
+        for h in hooks:
+            h.remove()
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+        w = class_weights(np.array([60.0, 40.0, 0.1]))
+        calls = {"step": lambda: train_step(model, opt, xb, yb, w)}
+        for n, b in blocks:
+            # The network's input needs no gradient; every later block's input does.
+            x = torch.rand(shapes[n], requires_grad=n != "enc0")
+
+            def fwd_bwd(b=b, x=x):
+                y = b(x)
+                y.backward(torch.ones_like(y))
+
+            calls[n] = fwd_bwd
+        # In rounds, each block and the step once per round: a machine whose speed drifts
+        # (a shared host) then slows every row alike, and the rows still add up.
+        times: dict[str, list[float]] = {n: [] for n in calls}
+        for r in range(repeats + 1):
+            for n, fn in calls.items():
+                t0 = time.perf_counter()
+                fn()
+                if r:  # round 0 warms up
+                    times[n].append(time.perf_counter() - t0)
+        med = {n: float(np.median(v)) for n, v in times.items()}
+    rows = [(n, "x".join(map(str, shapes[n][1:])), med[n]) for n, _ in blocks]
+    step = med["step"]
+    rows.append(("between blocks", "", max(0.0, step - sum(r[2] for r in rows))))
+    rows.append(("step", "", step))
+    return rows
+
+
 def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str, float]:
     """Median per-frame seconds of the synthetic generator: raycast, shading, writing, total.
 
@@ -336,6 +414,10 @@ def _report_lidar(frames: int, repeats: int, cores: int) -> None:
         print(f"    RANSAC baseline        {r[f'{name}_ransac'] * 1e3:8.2f} ms")
         print(f"    run_frame (default)    {r[f'{name}_run_frame'] * 1e3:8.2f} ms  "
               "(ground plane + road estimate + segments: what users run)")
+        parts = [(k[len(f"{name}_stage_"):], v) for k, v in r.items()
+                 if k.startswith(f"{name}_stage_")]
+        print("      its stages (medians of run_frame's timings): " + ", ".join(
+            f"{k} {v * 1e3:.2f}" for k, v in parts) + " ms")
     for sigma in (5, 7):
         print(f"  confidence map, 300 points, sigma {sigma} px: "
               f"{r[f'cmap_300_sigma{sigma}'] * 1e3:.2f} ms")
@@ -395,6 +477,13 @@ def _report_segmenter(frames: int, repeats: int, cores: int) -> None:
         print(f"  {label:<36} {cells} ms per {per}{ratio}")
     print(f"  -> the recipe's {r['iters']:.0f} steps in "
           f"{r['iters'] * r['train_step'] / 60:.1f} min (+ validation) by default")
+    blocks = bench_training_blocks(repeats=max(3, repeats + 2))
+    step = blocks[-1][2]
+    print(f"  where a training step goes ({SEGMENTER_THREADS} threads; forward + backward "
+          "of each block on its input in the step):")
+    for name, shape, sec in blocks[:-1]:
+        print(f"    {name:<15} {shape:>12} {sec * 1e3:7.1f} ms  {100 * sec / step:4.0f} %")
+    print(f"    {'step':<15} {'':>12} {step * 1e3:7.1f} ms")
     f = bench_first_predict()
     print(f"  a fresh process (median of 3): imports (torch included) "
           f"{f['import'] * 1e3:.0f} ms, first predict() of one frame "

@@ -1,0 +1,35 @@
+"""What ``python -m smallobs_lite bench`` reports: the rows exist and describe the path timed.
+
+The figures themselves are machine-dependent and are read from the benchmark, not asserted.
+"""
+
+from __future__ import annotations
+
+from smallobs_lite.bench import bench_lidar, bench_training_blocks
+from smallobs_lite.params import TrainParams
+
+
+def test_training_blocks_cover_the_recipe_network_on_its_crops():
+    tp = TrainParams()
+    rows = bench_training_blocks(repeats=1)
+    names = [r[0] for r in rows]
+    assert names == ["enc0", "enc1", "enc2", "enc3", "dec0", "dec1", "dec2", "head",
+                     "between blocks", "step"]
+    shape = {n: s for n, s, _ in rows}
+    h, w = tp.crop
+    w0, w1, w2, w3 = tp.widths
+    assert shape["enc0"] == f"4x{h}x{w}"
+    assert shape["enc3"] == f"{w2}x{h // 8}x{w // 8}"
+    assert shape["dec0"] == f"{w3 + w2}x{h // 4}x{w // 4}"  # upsampled + skip, concatenated
+    assert shape["dec2"] == f"{w1 + w0}x{h}x{w}"
+    assert shape["head"] == f"{w0}x{h}x{w}"
+    secs = {n: t for n, _, t in rows}
+    assert all(secs[n] > 0 for n in names if n != "between blocks"), secs
+
+
+def test_lidar_bench_reports_run_frames_own_stages():
+    r = bench_lidar(repeats=1)
+    for scan in ("full", "sample"):
+        stages = {k[len(scan) + 7:] for k in r if k.startswith(f"{scan}_stage_")}
+        assert stages == {"breakpoints", "plane", "road", "segments"}, stages
+        assert all(r[f"{scan}_stage_{k}"] > 0 for k in stages)
