@@ -744,7 +744,9 @@ def _cmd_frame(args: argparse.Namespace) -> int:
           f"{fmt(d['sensor_height_m'], '.2f')} m above it; road covers "
           f"{fmt(d['road_share_of_ground'], '.0%')} of {d['ground_points'] or 0} ground "
           f"points; {fmt(d['in_view_share'], '.1%')} of the points in view")
-    print("time       " + ", ".join(f"{k} {v:.1f} ms" for k, v in t.items()))
+    print("time       " + ", ".join(f"{k} {v:.1f} ms" for k, v in t.items())
+          + " (this process's first frame: one-time warm-up included; `python -m "
+          "smallobs_lite bench lidar` times repeated frames)")
     for w in d["warnings"]:
         print(f"WARNING    {w}")
     if "segmentation" in rec:

@@ -146,3 +146,18 @@ def test_the_ransac_baseline_isolates_the_road_as_run_frame_does(band, monkeypat
         "band", max_height=None)).road)
     ransac_obstacles(fr.points, sol.LidarParams(road="band"))  # the height gate needs it
     assert fitted == [1]
+
+
+def test_the_first_planes_timing_holds_no_module_import():
+    """numpy loads numpy.random lazily; the plane fit draws its hypotheses from it, so
+    without road.py importing it the first frame's ``plane`` timing (what `frame`
+    prints) held that import (about 11 ms beside a 2 ms fit). Checked in a fresh
+    process, as `frame` runs."""
+    import subprocess
+    import sys
+
+    code = ("import sys, smallobs_lite.lidar.road\n"
+            "print('numpy.random' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split()
+    assert out == ["True"], out

@@ -16,6 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# At import, not on first use: numpy loads numpy.random lazily (about 11 ms), which would
+# otherwise land in the first frame's plane timing (`frame` reports that frame's stages).
+from numpy.random import default_rng
+
 from ..params import ROAD_METHODS, LidarParams, resolve
 from .breakpoints import RingScan, scan_for
 from .segments import small_segment_positions
@@ -95,7 +99,7 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
     m = len(xyz)
     if m < 3:
         raise ValueError(f"xyz: a plane needs at least 3 points, got {m}")
-    rng = np.random.default_rng(seed)
+    rng = default_rng(seed)
     tri = rng.integers(0, m, (int(iterations), 3))
     p0, p1, p2 = xyz[tri[:, 0]], xyz[tri[:, 1]], xyz[tri[:, 2]]
     n = np.cross(p1 - p0, p2 - p0)
