@@ -135,7 +135,8 @@ STUDENT_NOTEBOOKS = [p for p in NOTEBOOKS if any(
 def test_student_copy_runs_and_reports_not_attempted(path, student_copy_dir, tmp_path,
                                                      monkeypatch, course_data_first):
     """The student version (stubs in place of solutions) runs top to bottom; every checker
-    says "not attempted". Chapters that train shorten their runs (SMALLOBS_QUICK)."""
+    says "not attempted". Chapters that train or score many frames shorten their runs
+    (SMALLOBS_QUICK)."""
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("SMALLOBS_QUICK", "1")
     nb = nbformat.read(student_copy_dir / path.name, as_version=4)

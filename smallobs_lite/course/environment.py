@@ -75,9 +75,9 @@ def versions() -> dict[str, str | None]:
 
 
 def quick_mode() -> bool:
-    """True when ``$SMALLOBS_QUICK`` is set to 1: the chapters that train (06, 07) then
-    shorten their runs to seconds. The test suite sets it when it executes the *student
-    copy* of the course (the teacher copy always runs in full)."""
+    """True when ``$SMALLOBS_QUICK`` is set to 1: the chapters that train or score many
+    frames (02, 05, 06, 07) then shorten their runs. The test suite sets it when it
+    executes the *student copy* of the course (the teacher copy always runs in full)."""
     return os.environ.get("SMALLOBS_QUICK", "") == "1"
 
 
