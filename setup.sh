@@ -114,6 +114,6 @@ case "$MODE" in
     workers=${SMALLOBS_TEST_WORKERS:-auto}
     [ "$workers" = 0 ] && exec "$VPY" -m pytest "$@"
     # One worker per core (pytest-xdist) or SMALLOBS_TEST_WORKERS; idle workers take
-    # waiting tests from a busy one. The notebooks are collected first (tests/conftest.py).
+    # waiting tests from a busy one. The notebooks are put first (tests/conftest.py).
     exec "$VPY" -m pytest -n "$workers" --dist worksteal "$@" ;;
 esac

@@ -72,7 +72,10 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            out[f"{name}_run_frame"] = median_time(timed, repeats)
+            for _ in range(3):  # warm-up, outside the stage medians too
+                timed()
+            stages.clear()
+            out[f"{name}_run_frame"] = median_time(timed, repeats, warmup=0)
         # Where run_frame's time goes: its own per-stage timings, over the same calls.
         for k, v in stages.items():
             if k != "total":
@@ -284,13 +287,18 @@ def bench_training_blocks(repeats: int = 5, threads: int | None = None
     backward pass of each block of the network (``enc0`` .. ``enc3``, ``dec0`` .. ``dec2``,
     ``head``) on the input it gets in the recipe's step (``TrainParams``: its batch of
     crops, its widths), then ``between blocks`` (pooling, upsampling, concatenation, the
-    loss and the optimiser: the step's median less the blocks'), then the whole ``step``.
+    loss and the optimiser: the step's median less the blocks', negative if the blocks
+    alone take longer than inside the step), then the whole ``step``.
+
+    Parameters
+    ----------
+    repeats : rounds timed (after one of warm-up); each round times every row once.
+    threads : torch threads (default ``optional.SEGMENTER_THREADS``, the path users run).
 
     Returns
     -------
     list of ``(name, shape, seconds)``: ``shape`` is the block's input ``CxHxW`` (empty for
-    the last two rows); medians over ``repeats`` calls, ``threads`` torch threads (default
-    ``optional.SEGMENTER_THREADS``).
+    the last two rows), ``seconds`` the median over the rounds.
     """
     import torch
 
@@ -330,7 +338,7 @@ def bench_training_blocks(repeats: int = 5, threads: int | None = None
 
             calls[n] = fwd_bwd
         # In rounds, each block and the step once per round: a machine whose speed drifts
-        # (a shared host) then slows every row alike, and the rows still add up.
+        # (a shared host) then slows every row alike.
         times: dict[str, list[float]] = {n: [] for n in calls}
         for r in range(repeats + 1):
             for n, fn in calls.items():
@@ -341,7 +349,7 @@ def bench_training_blocks(repeats: int = 5, threads: int | None = None
         med = {n: float(np.median(v)) for n, v in times.items()}
     rows = [(n, "x".join(map(str, shapes[n][1:])), med[n]) for n, _ in blocks]
     step = med["step"]
-    rows.append(("between blocks", "", max(0.0, step - sum(r[2] for r in rows))))
+    rows.append(("between blocks", "", step - sum(r[2] for r in rows)))
     rows.append(("step", "", step))
     return rows
 

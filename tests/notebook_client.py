@@ -20,6 +20,7 @@ import time
 from queue import Empty
 
 from nbclient import NotebookClient
+from nbclient.util import run_sync
 
 #: Longest single wait on a kernel channel [s]: what one missed wake-up can cost.
 SLICE_S = 0.25
@@ -61,3 +62,6 @@ class CourseNotebookClient(NotebookClient):
         wait_in_slices(kc.shell_channel)
         wait_in_slices(kc.iopub_channel)
         return kc
+
+    # nbclient binds the blocking form to its own coroutine: bind it to this one.
+    start_new_kernel_client = run_sync(async_start_new_kernel_client)

@@ -19,8 +19,10 @@ class MissedWakeUp:
 
     def __init__(self, arrives_after: float):
         self.arrival = time.monotonic() + arrives_after
+        self.polls: list = []  # the timeout of every poll [s]
 
     async def get_msg(self, timeout=None):
+        self.polls.append(timeout)
         if timeout is None:
             await asyncio.Event().wait()  # a missed wake-up with no timeout: forever
         await asyncio.sleep(timeout)
@@ -48,6 +50,7 @@ def test_a_missed_wake_up_costs_one_slice(timeout):
     wait_in_slices(ch)
     msg, waited = _timed(ch.get_msg(timeout=timeout))
     assert msg["msg_type"] == "execute_reply"
+    assert all(p is not None and p <= SLICE_S for p in ch.polls), ch.polls
     assert waited < 0.1 + 2 * SLICE_S + 0.5, waited
 
 
@@ -56,7 +59,10 @@ def test_no_message_still_ends_at_the_deadline():
     wait_in_slices(ch)
     got, waited = _timed(ch.get_msg(timeout=0.6))
     assert got is Empty
-    assert 0.6 <= waited < 0.6 + SLICE_S + 0.5, waited
+    # No poll exceeds a slice, and together they ask no more than the caller's timeout
+    # (the last poll waits what is left of it); the wait ends at the deadline, not before.
+    assert max(ch.polls) <= SLICE_S and sum(ch.polls) <= 0.6 + 1e-9, ch.polls
+    assert waited >= 0.6, waited
 
 
 def test_the_course_client_slices_both_channels_it_reads(tmp_path):

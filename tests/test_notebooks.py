@@ -38,7 +38,7 @@ FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json",
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 #: Per cell [s]: what nbclient waits before it calls a cell hung. Chapter 06's training
 #: cell (121 s idle) may take its notebook's whole limit: beside other tests (pytest -n 2,
-#: as `bash setup.sh test` runs them) the chapter ran 1.9x its idle time (349 s against
+#: as `bash setup.sh test` runs them on 2 cores) the chapter ran 1.9x its idle time (349 s against
 #: 182 s); other cells have the default. A wait for the kernel is sliced
 #: (tests/notebook_client.py), so a missed wake-up does not cost a whole cell timeout.
 CELL_TIMEOUT_S = 300

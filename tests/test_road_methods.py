@@ -156,8 +156,11 @@ def test_the_first_planes_timing_holds_no_module_import():
     import subprocess
     import sys
 
-    code = ("import sys, smallobs_lite.lidar.road\n"
+    # numpy alone does not load it (else this test could not fail); road.py does.
+    code = ("import sys, numpy\n"
+            "print('numpy.random' in sys.modules)\n"
+            "import smallobs_lite.lidar.road\n"
             "print('numpy.random' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120).stdout.split()
-    assert out == ["True"], out
+    assert out == ["False", "True"], out
