@@ -248,11 +248,23 @@ def bench_segmenter(frames: int = 20, repeats: int = 3,
         return _bench_segmenter(frames, repeats, n)
 
 
+def _training_batch(tp):
+    """A training step's inputs as the recipe ``tp`` (a ``TrainParams``) shapes them:
+    ``tp.batch`` random crops (4 channels), their random classes and class weights."""
+    import torch
+
+    from .segmenter.model import class_weights
+
+    ch, cw = tp.crop or (180, 320)
+    xb, yb = torch.rand(tp.batch, 4, ch, cw), torch.randint(0, 3, (tp.batch, ch, cw))
+    return xb, yb, class_weights(np.array([60.0, 40.0, 0.1]))
+
+
 def _bench_segmenter(frames: int, repeats: int, threads: int) -> dict[str, float]:
     import torch
 
     from .params import TrainParams
-    from .segmenter.model import build_model, class_weights, train_step
+    from .segmenter.model import build_model, train_step
 
     tp = TrainParams()
     torch.manual_seed(0)
@@ -271,12 +283,10 @@ def _bench_segmenter(frames: int, repeats: int, threads: int) -> dict[str, float
     out["predict_per_frame"] = median_time(lambda: predict(model, xs, threads=threads),
                                            repeats, 1) / len(xs)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    ch, cw = tp.crop or (180, 320)
-    xb, yb = torch.rand(tp.batch, 4, ch, cw), torch.randint(0, 3, (tp.batch, ch, cw))
-    w = class_weights(np.array([60.0, 40.0, 0.1]))
+    xb, yb, w = _training_batch(tp)
     out["train_step"] = median_time(lambda: train_step(model, opt, xb, yb, w),
                                     repeats * 3, 2)
-    out["train_batch"], out["crop_h"], out["crop_w"] = float(tp.batch), float(ch), float(cw)
+    out["train_batch"], out["crop_h"], out["crop_w"] = map(float, xb.shape[:1] + xb.shape[2:])
     out["iters"] = float(tp.iters)
     return out
 
@@ -304,14 +314,13 @@ def bench_training_blocks(repeats: int = 5, threads: int | None = None
 
     from .optional import SEGMENTER_THREADS, torch_threads
     from .params import TrainParams
-    from .segmenter.model import build_model, class_weights, train_step
+    from .segmenter.model import build_model, train_step
 
     tp = TrainParams()
     with torch_threads(SEGMENTER_THREADS if threads is None else threads):
         torch.manual_seed(0)
         model = build_model(4, tp).train()
-        ch, cw = tp.crop or (180, 320)
-        xb, yb = torch.rand(tp.batch, 4, ch, cw), torch.randint(0, 3, (tp.batch, ch, cw))
+        xb, yb, w = _training_batch(tp)
         blocks = [(f"enc{i}", b) for i, b in enumerate(model.enc)] + [
             (f"dec{i}", b) for i, b in enumerate(model.dec)] + [("head", model.head)]
         shapes: dict[str, tuple] = {}
@@ -326,7 +335,6 @@ def bench_training_blocks(repeats: int = 5, threads: int | None = None
         for h in hooks:
             h.remove()
         opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-        w = class_weights(np.array([60.0, 40.0, 0.1]))
         calls = {"step": lambda: train_step(model, opt, xb, yb, w)}
         for n, b in blocks:
             # The network's input needs no gradient; every later block's input does.
@@ -422,8 +430,8 @@ def _report_lidar(frames: int, repeats: int, cores: int) -> None:
         print(f"    RANSAC baseline        {r[f'{name}_ransac'] * 1e3:8.2f} ms")
         print(f"    run_frame (default)    {r[f'{name}_run_frame'] * 1e3:8.2f} ms  "
               "(ground plane + road estimate + segments: what users run)")
-        parts = [(k[len(f"{name}_stage_"):], v) for k, v in r.items()
-                 if k.startswith(f"{name}_stage_")]
+        head = f"{name}_stage_"
+        parts = [(k[len(head):], v) for k, v in r.items() if k.startswith(head)]
         print("      its stages (medians of run_frame's timings): " + ", ".join(
             f"{k} {v * 1e3:.2f}" for k, v in parts) + " ms")
     for sigma in (5, 7):
