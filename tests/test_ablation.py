@@ -333,7 +333,7 @@ def test_the_record_command_always_names_its_thread_count():
 def test_a_table_mixing_seed_counts_reads_every_row_on_the_shared_seeds():
     """Table 4 holds one-seed rows beside Table 1's five-seed Geometric row: a five-seed
     mean beside seed 0's value would compare seeds, not detectors (in the committed record
-    Geometric is 0.259 over five seeds, 0.374 on seed 0, RANSAC 0.361 on seed 0)."""
+    Geometric is 0.266 over five seeds, 0.231 on seed 0, RANSAC 0.220 on seed 0)."""
     from smallobs_lite.data.paths import REPO_ROOT
 
     record = json.loads((REPO_ROOT / "results" / "ablation.json").read_text())
