@@ -34,10 +34,11 @@ Conventions (frames, shapes) are stated once in :mod:`smallobs_lite.geometry`.
 import os
 
 # Before torch loads its OpenMP runtime: idle threads sleep instead of spinning. Measured on
-# a 2-core machine, one training step on two threads took 444 ms spinning and 350 ms
-# sleeping (one thread: 608), and with another job on one core 1131 ms spinning against
-# 707 sleeping. It changes when threads wait, not what they compute. A value the user
-# set is kept; imported after torch, it has no effect.
+# a 2-core machine, one training step (8 crops of 96x192, the recipe's crops then) on two
+# threads took 444 ms spinning and 350 ms sleeping (one thread: 608), and with another
+# job on one core 1131 ms spinning against 707 sleeping. It changes when threads wait,
+# not what they compute. A value the user set is kept; imported after torch, it has no
+# effect.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from .course.environment import quick_mode, setup

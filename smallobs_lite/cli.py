@@ -355,7 +355,7 @@ def _parse_crop(text: str):
     try:
         h, w = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"--crop: expected HxW (e.g. 96x192) or 'none', got {text!r}") \
+        raise ValueError(f"--crop: expected HxW (e.g. 64x128) or 'none', got {text!r}") \
             from None
     return (h, w)
 

@@ -72,8 +72,8 @@ def course_data_first():
 
 
 def pytest_collection_modifyitems(config, items):
-    """The notebooks first: they are the longest tests (chapter 06 about 3 min), and
-    started first on one worker they leave the short ones to fill the other workers'
-    time (pytest-xdist's worksteal takes waiting tests from the end of a busy worker's
-    queue), instead of ending the run alone."""
+    """The notebooks first: they are the longest tests (the course data and chapter 06
+    about 3 min each beside the other worker), and started first on one worker they leave
+    the short ones to fill the other workers' time (pytest-xdist's worksteal takes waiting
+    tests from the end of a busy worker's queue), instead of ending the run alone."""
     items.sort(key=lambda item: item.get_closest_marker("notebook") is None)

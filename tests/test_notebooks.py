@@ -23,12 +23,13 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 #: why here (and cut its work for the suite, as numpy-tutorials do, not skip).
 #: The course data are made before the notebooks run (conftest.course_data_first, as
 #: `python -m smallobs_lite course-data` makes them for a learner). 06 then trains for
-#: about two minutes: the chapter's point is a real, if small, training run, on every
-#: core (TrainParams.threads). Spinning torch threads beside another job once made 06 run
-#: for more than 12 min; with idle threads sleeping (OMP_WAIT_POLICY, set by the package)
-#: a training step on two threads beside such a job takes 1.1x one thread's. 06 gets
-#: 600 s for the notebook.
-LIMIT_S = {"default": 300, "06_training_a_4_channel_segmenter.ipynb": 600}
+#: about a minute (53 s idle): the chapter's point is a real, if small, training run, on
+#: every core (TrainParams.threads). Spinning torch threads beside another job once made 06
+#: run for more than 12 min; with idle threads sleeping (OMP_WAIT_POLICY, set by the
+#: package) a training step on two threads beside such a job takes 1.1x one thread's. On
+#: 64x128 crops 06 takes 93 s idle and 166 s in a fresh-clone CI run, so it has the default
+#: limit (it had 600 s while it took 182 s idle and up to 340 s in CI).
+LIMIT_S = {"default": 300}
 #: A code cell that draws: it shows a figure, calls a plotting helper of the package or
 #: draws an image (a widget cell shows a widget instead, and is not one).
 #: What a drawn figure leaves: a matplotlib PNG, plotly's figure (chapter 01's 3-D scan), or
@@ -37,9 +38,9 @@ FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json",
                 "application/vnd.jupyter.widget-view+json"}
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 #: Per cell [s]: what nbclient waits before it calls a cell hung. Chapter 06's training
-#: cell (121 s idle) may take its notebook's whole limit: beside other tests (pytest -n 2,
-#: as `bash setup.sh test` runs them on 2 cores) the chapter ran 1.9x its idle time (349 s against
-#: 182 s); other cells have the default. A wait for the kernel is sliced
+#: cell (53 s idle) may take its notebook's whole limit: beside other tests (pytest -n 2,
+#: as `bash setup.sh test` runs them on 2 cores) the chapter ran 1.8x its idle time (166 s
+#: against 93 s, fresh-clone CI); other cells have the default. A wait for the kernel is sliced
 #: (tests/notebook_client.py), so a missed wake-up does not cost a whole cell timeout.
 CELL_TIMEOUT_S = 300
 
