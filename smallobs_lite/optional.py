@@ -54,16 +54,16 @@ def available_cores() -> int:
 
 #: torch's CPU threads for the segmenter's training and prediction by default: every core
 #: this process may use, so that a user waits least on the machine they have (on an idle
-#: 2-core machine two threads take 0.56x the time of one per training step and 0.79x per
-#: prediction: ``python -m smallobs_lite bench segmenter``; idle threads sleep rather than
-#: spin, ``OMP_WAIT_POLICY`` in ``smallobs_lite/__init__.py``, so that a busy machine costs
-#: little: with another job on one of 2 cores a step of 8 crops of 96x192, the recipe's
-#: crops then, took 707 ms on two threads, 655 on one). The promise is stated for
-#: the count: **the same seed and the same thread count give the same network** (on one
-#: CPU kind and torch build); another count trains another, equally valid, network. The
-#: count is recorded in every checkpoint and run record, ``evaluate`` predicts with it,
-#: and ``--threads N`` (``TrainParams.threads``) reproduces a record made with N: the
-#: committed one was made with 2.
+#: 2-core machine two threads take 0.56-0.60x the time of one per training step and
+#: 0.65-0.79x per prediction in two runs: ``python -m smallobs_lite bench segmenter``;
+#: idle threads sleep rather than spin, ``OMP_WAIT_POLICY`` in
+#: ``smallobs_lite/__init__.py``, so that a busy machine costs little: with another job on
+#: one of 2 cores a step of 8 crops of 96x192, the recipe's crops then, took 707 ms on two
+#: threads, 655 on one). The promise is stated for the count: **the same seed and the same
+#: thread count give the same network** (on one CPU kind and torch build); another count
+#: trains another, equally valid, network. The count is recorded in every checkpoint and
+#: run record, ``evaluate`` predicts with it, and ``--threads N`` (``TrainParams.threads``)
+#: reproduces a record made with N: the committed one was made with 2.
 SEGMENTER_THREADS = available_cores()
 
 
