@@ -215,7 +215,7 @@ def test_froc_curve_draws_a_point_with_no_false_component_and_ticks_any_range():
     ax = plotting.froc_curve(curve, {"false_per_frame": 0.0, "idr": 0.1})
     star = ax.lines[1].get_xydata()
     assert np.allclose(star, [[plotting.FALSE_FLOOR, 0.1]])
-    assert f"none drawn at {plotting.FALSE_FLOOR:.2g}" in ax.get_xlabel()
+    assert f"; 0 false components drawn at {plotting.FALSE_FLOOR:.2g})" in ax.get_xlabel()
     plt.close(ax.figure)
     for lo, hi in ((60.0, 300.0), (0.005, 0.03), (0.2, 3.0)):
         curve = [{"threshold": 0.5, "idr": 0.2, "false_per_frame": lo},
@@ -226,7 +226,7 @@ def test_froc_curve_draws_a_point_with_no_false_component_and_ticks_any_range():
         x0, x1 = ax.get_xlim()
         shown = [t for t in ax.get_xticks() if x0 <= t <= x1]
         assert len(shown) >= 1, (lo, hi)
-        assert "none drawn" not in ax.get_xlabel()
+        assert "drawn at" not in ax.get_xlabel()
         plt.close(ax.figure)
 
 

@@ -319,7 +319,7 @@ def _false_axis(ax, floor: float | None = None) -> None:
     ax.xaxis.set_minor_locator(NullLocator())
     ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("false obstacle components per frame (test, log scale"
-                  + (")" if floor is None else f"; none drawn at {floor:.2g})"))
+                  + (")" if floor is None else f"; 0 false components drawn at {floor:.2g})"))
 
 
 def froc_curve(curve: list[dict], at: dict, ax=None):
