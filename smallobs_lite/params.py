@@ -477,8 +477,9 @@ class TrainParams(Params):
     eval_every: int = _f(50, "iterations", "validation interval (each one chooses the "
                          "operating point on validation and scores the iterate there)")
     crop: tuple | None = _f((64, 128), "px", "training crops (h, w) at the training "
-                            "resolution; None: whole frames (64x128 takes 0.42x the "
-                            "step of 96x192, bench segmenter)")
+                            "resolution; None: whole frames (64x128: 0.42x the step "
+                            "time of the earlier 96x192, timed side by side; the "
+                            "README's ablation section says how it was kept)")
     obstacle_share: float = _f(0.0, "", "share of the crops centred on an obstacle pixel "
                                "(0: uniform crops; the class weights are the one "
                                "rebalancing, as in the paper)")
