@@ -145,12 +145,14 @@ class Params:
 
     def replace(self, **changes):
         """A copy with some fields changed; an unknown name raises ``TypeError`` naming it."""
+        if not changes:  # every stage call resolves its parameters: keep that free
+            return self
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
             raise TypeError(f"{self.stage}: unknown parameter(s) {unknown}; the fields are "
                             f"{sorted(known)}")
-        return dataclasses.replace(self, **changes) if changes else self
+        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
         """Plain dict (JSON-safe: tuples become lists, nested parameters dicts)."""

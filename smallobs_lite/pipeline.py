@@ -22,12 +22,12 @@ import numpy as np
 
 from .data.camera import Calibration
 from .data.truth import true_pose
-from .lidar.breakpoints import RingScan, ring_scan
+from .lidar.breakpoints import RingScan, ring_scan, scan_heights
 from .lidar.road import ROAD_METHODS, isolate_road, plane_needed
 from .lidar.segments import Segments, mask_segments, obstacle_segments
 from .maps.confidence import confidence_map
 from .maps.temporal import PROPAGATORS
-from .params import MethodParams
+from .params import MethodParams, resolve
 
 __all__ = ["FrameResult", "run_frame", "diagnose", "Pipeline", "MAP_KINDS"]
 
@@ -111,7 +111,7 @@ _PLANE_REFUSED = "no plausible ground plane"
 
 
 def diagnose(points, params: MethodParams, plane, road, calib=None, T_cam_lidar=None,
-             fitted: bool = True) -> dict:
+             fitted: bool = True, rs: RingScan | None = None) -> dict:
     """The checks :func:`run_frame` reports with every result (JSON-safe).
 
     * ``plane_tilt_deg``, ``sensor_height_m``: the ground plane (None when refused);
@@ -123,6 +123,10 @@ def diagnose(points, params: MethodParams, plane, road, calib=None, T_cam_lidar=
     * ``warnings``: each problem in words, with its likely cause
       (:func:`smallobs_lite.data.scan_problems` and
       :func:`smallobs_lite.lidar.road.check_ground_plane` included).
+
+    ``rs``: the scan's ring scan, when one was made; where it holds every row, the heights
+    the road estimate computed (:func:`~smallobs_lite.lidar.breakpoints.scan_heights`) are
+    counted instead of computed again.
 
     Explained in ``notebooks/08_your_own_data.ipynb``.
     """
@@ -138,8 +142,12 @@ def diagnose(points, params: MethodParams, plane, road, calib=None, T_cam_lidar=
     if plane is not None:
         out["plane_tilt_deg"] = round(plane_tilt_deg(plane), 3)
         out["sensor_height_m"] = round(float(plane[3]), 3)
-        h = np.asarray(P[:, :3], np.float64) @ plane[:3] + plane[3]
-        ground = np.abs(h) < lp.plane_distance
+        if rs is not None and rs.index.size == len(P):
+            ground = np.zeros(len(P), bool)
+            ground[rs.index] = np.abs(scan_heights(points, rs, plane)) < lp.plane_distance
+        else:
+            h = np.asarray(P[:, :3], np.float64) @ plane[:3] + plane[3]
+            ground = np.abs(h) < lp.plane_distance
         out["ground_points"] = int(ground.sum())
         if road is not None and ground.any() and lp.road != "none":
             share = float((road & ground).sum() / ground.sum())
@@ -174,7 +182,7 @@ def _points_of(frame) -> np.ndarray:
 
 def _check_params(params) -> MethodParams:
     if params is None:
-        return MethodParams()
+        return resolve(MethodParams, None, {})  # the shared (frozen) default: built once
     if not isinstance(params, MethodParams):
         raise TypeError(f"params: expected a MethodParams, got {type(params).__name__} (wrap "
                         "a stage's parameters: MethodParams(lidar=LidarParams(d_th=0.3)))")
@@ -242,7 +250,7 @@ def run_frame(frame, calib: Calibration | None = None, params: MethodParams | No
         cmap = confidence_map(P[mask], calib, prm.confidence, T_cam_lidar=T_cam_lidar)
         t["confidence"] = (time.perf_counter() - t4) * 1e3
     t["total"] = (time.perf_counter() - t0) * 1e3
-    diag = diagnose(P, prm, plane, road, calib, T_cam_lidar) if detector is None else \
+    diag = diagnose(P, prm, plane, road, calib, T_cam_lidar, rs=rs) if detector is None else \
         diagnose(P, prm, None, None, calib, T_cam_lidar, fitted=False) | {"detector": "user"}
     for w in diag["warnings"]:  # nothing silent (a refused plane has warned already)
         if not w.startswith(_PLANE_REFUSED):

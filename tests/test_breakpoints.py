@@ -406,3 +406,25 @@ def test_ring_scan_prev_is_the_circular_predecessor_and_bears_an_empty_ring():
     padded = dataclasses.replace(rs, start=np.append(rs.start, n), end=np.append(rs.end, n),
                                  ring_ids=np.append(rs.ring_ids, 99))
     np.testing.assert_array_equal(padded.prev, want)
+
+
+def test_scan_positions_geometry_is_shared_but_never_stale():
+    """scan_xyz / scan_heights: the values of points[rs.index], computed once per points
+    array (the road estimate and the height gate share them); another array with the same
+    ring scan gets its own values, not the first one's."""
+    from smallobs_lite.data.paths import sample_sequence
+    from smallobs_lite.lidar.breakpoints import ring_scan, scan_heights, scan_xyz
+
+    seq = sample_sequence("test", 0)
+    P = seq.read_points(seq.indices[5])
+    rs = ring_scan(P)
+    xyz = scan_xyz(P, rs)
+    assert xyz.dtype == np.float64 and np.array_equal(xyz, P[rs.index, :3].astype(np.float64))
+    assert scan_xyz(P, rs) is xyz
+    plane = np.array([0.01, -0.02, 0.9997, 1.75])
+    h = scan_heights(P, rs, plane)
+    assert np.array_equal(h, xyz @ plane[:3] + plane[3]) and scan_heights(P, rs, plane) is h
+    lifted = P.copy()
+    lifted[:, 2] += 1.0
+    assert np.allclose(scan_heights(lifted, rs, plane), h + plane[2], atol=1e-5)
+    assert np.array_equal(scan_xyz(P, rs), xyz)  # the first array is served again

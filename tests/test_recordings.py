@@ -192,6 +192,41 @@ def test_a_scan_in_millimetres_and_without_fields_is_reported():
     assert scan_problems(fr.points) == []
 
 
+def test_the_millimetre_check_counts_before_it_takes_the_median():
+    """The median range exceeds the limit only if at least half the ranges do, so the
+    count decides first; at the boundary the median itself decides, as before."""
+    def scan(far, near):
+        P = np.zeros((far + near, 5), np.float32)
+        P[:far, 0] = 1000.0  # 1 km
+        P[far:, 0] = 10.0
+        P[:, 3:] = 1
+        return P
+
+    # 5 of 10 far: the median is the mean of 10^6 and 100 (squared), sqrt 707 m > 250 m.
+    assert any("millimetres" in w for w in scan_problems(scan(5, 5)))
+    assert any("millimetres" in w for w in scan_problems(scan(6, 5)))
+    assert not scan_problems(scan(4, 6)) and not scan_problems(scan(5, 6))
+
+
+def test_the_ground_plane_refit_is_the_least_squares_plane_of_its_inliers():
+    """The refit (eigenvector of the inliers' scatter matrix) is the plane an SVD of the
+    centred inliers gives, to 1e-12, on tilted noisy floors with outliers."""
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        xy = rng.uniform(-20, 20, (3000, 2))
+        a, b = rng.uniform(-0.1, 0.1, 2)
+        z = a * xy[:, 0] + b * xy[:, 1] - 1.7 + rng.normal(0, 0.02, 3000)
+        pts = np.column_stack([xy, z])
+        pts[:300, 2] += rng.uniform(0.2, 2.0, 300)  # obstacles and walls
+        plane, inl = fit_plane_ransac(pts, 0.08, 200)
+        c = pts[inl].mean(axis=0)
+        normal = np.linalg.svd(pts[inl] - c)[2][2]
+        ref = np.append(normal, -normal @ c)
+        ref = -ref if ref[2] < 0 else ref
+        assert np.abs(plane - ref).max() < 1e-12, (seed, plane, ref)
+        assert np.linalg.norm(plane[:3]) == pytest.approx(1.0, abs=1e-15)
+
+
 def test_the_ground_plane_is_checked():
     rng = np.random.default_rng(0)
     floor = np.column_stack([rng.uniform(2, 30, 2000), rng.uniform(-10, 10, 2000),

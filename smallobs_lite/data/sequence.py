@@ -114,7 +114,10 @@ def scan_problems(points, source: str = "points") -> list[str]:
     xyz = np.asarray(P[:, :3], np.float64)
     sq = np.einsum("ij,ij->i", xyz, xyz)  # squared range: the median is all that is needed
     sq = sq[np.isfinite(sq)]
-    med = float(np.sqrt(np.median(sq))) if sq.size else float("nan")
+    # The median exceeds the limit only if at least half the values do: count first (a
+    # tenth of the median's cost on every frame), take the median only then.
+    far = np.count_nonzero(sq > _MAX_PLAUSIBLE_MEDIAN_RANGE ** 2)
+    med = float(np.sqrt(np.median(sq))) if sq.size and 2 * far >= sq.size else float("nan")
     if med > _MAX_PLAUSIBLE_MEDIAN_RANGE:
         out.append(f"{source}: median range {med:.0f} m is far beyond a LiDAR's (a VLP-16 "
                    "reaches 100 m): the scan is probably in millimetres; divide x, y, z by "

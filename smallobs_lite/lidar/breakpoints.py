@@ -20,15 +20,15 @@ Explained in ``notebooks/02_breakpoint_geometry.ipynb``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..params import AZIMUTH_STEP_FALLBACK_DEG, AZIMUTH_STEP_MAX_DEG, LidarParams, resolve
 
 __all__ = [
-    "predict_range", "RingScan", "ring_scan", "scan_for", "detect_breakpoints",
-    "breakpoints_loop",
+    "predict_range", "RingScan", "ring_scan", "scan_for", "scan_xyz", "scan_heights",
+    "detect_breakpoints", "breakpoints_loop",
 ]
 
 
@@ -79,6 +79,9 @@ class RingScan:
     theta: float  # azimuth step used [rad]
     n_points: int  # rows of the input
     key: tuple = ()  # LidarParams.scan_key() of the parameters used
+    #: Per-position geometry the later stages share (:func:`scan_xyz`, :func:`scan_heights`),
+    #: computed once per scan and points array.
+    memo: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def ring_of(self) -> np.ndarray:
@@ -326,6 +329,32 @@ def scan_for(points, params: LidarParams, rs: RingScan | None = None) -> RingSca
     if rs.n_points != len(points):
         raise ValueError(f"rs: this ring scan has {rs.n_points} points, the scan {len(points)}")
     return rs
+
+
+def scan_xyz(points, rs: RingScan) -> np.ndarray:
+    """(n, 3) float64 x, y, z [m] of each scan position (the rows ``rs.index``): the values
+    of ``points[rs.index, :3]``. Computed once per ``points`` array and kept in ``rs.memo``
+    (the road estimate and the height gate both need them); do not modify it."""
+    hit = rs.memo.get("xyz")
+    if hit is not None and hit[0] is points:
+        return hit[1]
+    # Whole rows, then the slice: numpy's mixed fancy-and-slice indexing is 2x slower.
+    xyz = np.take(np.asarray(points), rs.index, axis=0)[:, :3].astype(np.float64)
+    rs.memo["xyz"] = (points, xyz)  # holding points: its id cannot be reused meanwhile
+    return xyz
+
+
+def scan_heights(points, rs: RingScan, plane) -> np.ndarray:
+    """(n,) float64 height [m] of each scan position above ``plane`` (a, b, c, d):
+    ``scan_xyz(points, rs) @ (a, b, c) + d``, computed once per points array and plane."""
+    plane = np.asarray(plane, dtype=np.float64)
+    key = ("heights", plane.tobytes())
+    hit = rs.memo.get(key)
+    if hit is not None and hit[0] is points:
+        return hit[1]
+    h = scan_xyz(points, rs) @ plane[:3] + plane[3]
+    rs.memo[key] = (points, h)
+    return h
 
 
 def detect_breakpoints(points, params: LidarParams | None = None, **overrides) -> np.ndarray:

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.random import default_rng
 
 from ..params import ROAD_METHODS, LidarParams, resolve
-from .breakpoints import RingScan, scan_for
+from .breakpoints import RingScan, scan_for, scan_heights
 from .segments import small_segment_positions
 
 __all__ = ["ROAD_METHODS", "RoadMethod", "register_road_method", "plane_needed", "isolate_road",
@@ -81,8 +81,10 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
     Hypotheses are point triples drawn from a seeded numpy generator (no threads, so no
     race decides the winner, unlike Open3D's parallel ``segment_plane``); each is scored
     by its inliers within ``distance`` [m] among an evenly strided subsample; the winner
-    (the first of the best, ties broken by order) is refitted by least squares (SVD) to
-    all its inliers.
+    (the first of the best, ties broken by order) is refitted by least squares to all its
+    inliers: the normal is the eigenvector of the smallest eigenvalue of their 3 x 3
+    scatter matrix (the same plane as the SVD of the centred points, to ~1e-15, at a fifth
+    of the cost).
 
     Parameters
     ----------
@@ -101,7 +103,8 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
         raise ValueError(f"xyz: a plane needs at least 3 points, got {m}")
     rng = default_rng(seed)
     tri = rng.integers(0, m, (int(iterations), 3))
-    p0, p1, p2 = xyz[tri[:, 0]], xyz[tri[:, 1]], xyz[tri[:, 2]]
+    # np.take / np.compress along rows: the same rows as xyz[idx] / xyz[mask], 3-6x faster.
+    p0, p1, p2 = (np.take(xyz, tri[:, k], axis=0) for k in range(3))
     n = np.cross(p1 - p0, p2 - p0)
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-9
@@ -115,23 +118,42 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
         raise ValueError("xyz: no plane hypothesis (points collinear, or every plane steeper "
                          f"than max_tilt_deg={max_tilt_deg})")
     sub = xyz[:: max(1, m // RANSAC_SUBSAMPLE)]
-    # In place: two fresh (subsample x hypotheses) temporaries cost 5x the arithmetic in
-    # page faults; the same float64 values, so the same scores.
-    resid = sub @ n.T
-    resid += d
-    np.abs(resid, out=resid)
-    score = np.count_nonzero(resid < distance, axis=0)
+    # Residuals of every hypothesis (rows) at every subsample point (columns) in one
+    # product, in homogeneous coordinates (x, y, z, 1) . (n, d), taken in place: each pass
+    # over this (hypotheses x subsample) array costs more than its arithmetic.
+    hom = np.empty((4, len(sub)))
+    hom[:3] = sub.T
+    hom[3] = 1.0
+    resid = np.column_stack([n, d]) @ hom
+    score = np.count_nonzero(np.abs(resid, out=resid) < distance, axis=1)
     best = int(np.argmax(score))
     inl = np.abs(xyz @ n[best] + d[best]) < distance
     if inl.sum() >= 3:
-        c = xyz[inl].mean(axis=0)
-        _, _, vt = np.linalg.svd(xyz[inl] - c, full_matrices=False)
-        normal = vt[2]
+        normal, c = _least_squares_normal(np.compress(inl, xyz, axis=0))
         plane = np.append(normal, -normal @ c)
         inl = np.abs(xyz @ plane[:3] + plane[3]) < distance
     else:
         plane = np.append(n[best], d[best])
     return (-plane if plane[2] < 0 else plane), inl
+
+
+def _least_squares_normal(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normal and centroid of the least-squares plane through (K, 3) points: the
+    eigenvector of the smallest eigenvalue of their scatter matrix.
+
+    Every sum is numpy's pairwise sum over a contiguous row of a (3, K) copy, whose order
+    is fixed; a BLAS product (``D @ D.T``) would sum in its kernel's order, which differs
+    between CPUs (the planes would then differ in their last bits; this way they repeat
+    exactly, as ``tests/test_recordings.py`` checks under narrowed dispatch)."""
+    D = np.ascontiguousarray(pts.T)
+    c = np.add.reduce(D, axis=1) / D.shape[1]
+    D -= c[:, None]
+    S = np.empty((3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            S[i, j] = S[j, i] = np.add.reduce(D[i] * D[j])
+    _, vecs = np.linalg.eigh(S)  # ascending eigenvalues
+    return vecs[:, 0], c
 
 
 def plane_tilt_deg(plane) -> float:
@@ -168,8 +190,9 @@ def plane_candidates(points, params: LidarParams) -> tuple[np.ndarray, np.ndarra
     to: finite, below the sensor, within ``params.plane_radius`` horizontally."""
     xyz = np.asarray(np.asarray(points)[:, :3], dtype=np.float64)
     x, y, z = xyz.T  # per column: np.all(..., axis=1) over 3-wide rows is 10x slower
-    near = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & (z < 0) & (
-        np.hypot(x, y) < params.plane_radius)
+    # A NaN or infinite x or y fails the radius test (its hypot is NaN or inf); z needs
+    # its own test (z = -inf is below the sensor).
+    near = (z < 0) & np.isfinite(z) & (np.hypot(x, y) < params.plane_radius)
     return xyz, near
 
 
@@ -198,7 +221,8 @@ def ground_plane(points, params: LidarParams | None = None, *, stacklevel: int =
     if near.sum() < MIN_PLANE_POINTS:
         return None
     try:
-        plane, _ = fit_plane_ransac(xyz[near], prm.plane_distance, prm.plane_iterations,
+        plane, _ = fit_plane_ransac(np.compress(near, xyz, axis=0), prm.plane_distance,
+                                    prm.plane_iterations,
                                     max_tilt_deg=prm.plane_max_tilt_deg)
     except ValueError as exc:
         warnings.warn(f"ground_plane: {exc} -- refused, no plane used",
@@ -310,8 +334,7 @@ def _otsu(values: np.ndarray, bins: int = 64) -> float:
 
 def _heights(P: np.ndarray, rs: RingScan, plane) -> np.ndarray | None:
     """(n,) height above ``plane`` of each scan position [m]; None without a plane."""
-    return None if plane is None else \
-        np.asarray(P[rs.index, :3], dtype=np.float64) @ plane[:3] + plane[3]
+    return None if plane is None else scan_heights(P, rs, plane)
 
 
 def _between_curbs(rs: RingScan, height, prm: LidarParams):
@@ -323,7 +346,7 @@ def _between_curbs(rs: RingScan, height, prm: LidarParams):
 
 
 def _ground_positions(P: np.ndarray, rs: RingScan, height, prm: LidarParams) -> np.ndarray:
-    return _ground_mask(np.asarray(P[rs.index, 3], dtype=np.float64), rs,
+    return _ground_mask(np.take(P[:, 3], rs.index).astype(np.float64), rs,
                         np.radians(prm.max_span_deg), np.radians(prm.max_azimuth_deg),
                         prm.plane_distance, height, prm.road_start)
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import LidarParams, resolve
-from .breakpoints import RingScan, scan_for
+from .breakpoints import RingScan, scan_for, scan_heights
 
 __all__ = ["Segments", "obstacle_segments", "mask_segments", "small_segment_positions"]
 
@@ -168,8 +168,7 @@ def obstacle_segments(points, params: LidarParams | None = None, *, road, plane,
     use = (on_road & (P[:, 2] < 0)).take(rs.index)
     use &= rs.range <= prm.max_range
     if prm.max_height is not None and plane is not None:
-        P3 = np.asarray(P[rs.index, :3], dtype=np.float64)
-        use &= (P3 @ plane[:3] + plane[3]) <= prm.max_height
+        use &= scan_heights(P, rs, plane) <= prm.max_height
     A, B, spread = small_segment_positions(rs, use, np.radians(prm.max_span_deg),
                                             prm.max_width_m)
     G = np.zeros(rs.n_points, np.int8)
