@@ -136,7 +136,10 @@ def diagnose(points, params: MethodParams, plane, road, calib=None, T_cam_lidar=
 
     lp = params.lidar
     P = np.asarray(points)
-    warn = scan_problems(P, "scan")
+    # The ring scan's float32 ranges bound every range when it holds every row.
+    bound = float(rs.range.max()) if rs is not None and rs.index.size == len(P) and \
+        rs.index.size else None
+    warn = scan_problems(P, "scan", max_range=bound)
     out = {"plane_tilt_deg": None, "sensor_height_m": None, "ground_points": None,
            "road_share_of_ground": None, "in_view_share": None}
     if plane is not None:

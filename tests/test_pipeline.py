@@ -3,6 +3,8 @@ and on a frame read back from PCD; state held by the object; parameters passed d
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -215,3 +217,23 @@ def test_a_run_records_the_detector_its_maps_were_built_with():
     with pytest.raises(ValueError, match="detector 'ransac': only the geometric"):
         inputs_of(run_config(ran, TrainParams()))
     assert inputs_of(run_config(geo, TrainParams()))["input"] == "rgb+cm"
+
+
+def test_diagnostics_from_the_ring_scan_are_the_ones_computed_afresh():
+    """run_frame hands diagnose its ring scan (shared heights, a range bound for the
+    millimetre check): the diagnostics are those computed without it, on every sample
+    test frame and on the same frames in millimetres (which must still warn)."""
+    from smallobs_lite.data.paths import sample_sequence
+    from smallobs_lite.pipeline import diagnose
+
+    seq = sample_sequence("test", 0)
+    for k in seq.indices:
+        for scale in (1.0, 1000.0):
+            P = seq.read_points(k).copy()
+            P[:, :3] *= scale
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                r = sol.run_frame(P, seq.calibration)
+            fresh = diagnose(P, r.params, r.plane, r.road, seq.calibration)
+            assert r.diagnostics == fresh, (k, scale)
+            assert ("millimetres" in " ".join(fresh["warnings"])) == (scale > 1)

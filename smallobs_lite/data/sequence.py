@@ -99,11 +99,16 @@ def check_points(points, source: str = "points", invalid: str = "raise") -> np.n
 _MAX_PLAUSIBLE_MEDIAN_RANGE = 250.0
 
 
-def scan_problems(points, source: str = "points") -> list[str]:
+def scan_problems(points, source: str = "points", max_range: float | None = None
+                  ) -> list[str]:
     """What looks wrong with a (valid, (N, 5)) scan, each with its likely cause and fix:
     units (a median range far beyond a LiDAR's), no intensity, no ring field. Empty when
     nothing does. Readers warn with these; :func:`smallobs_lite.pipeline.run_frame`
     records them in its diagnostics.
+
+    ``max_range``: the largest range [m] of every point, when the caller has it
+    (``run_frame``: its ring scan's float32 ranges); well below the limit, no median is
+    needed and none is computed.
 
     Explained in ``notebooks/08_your_own_data.ipynb``.
     """
@@ -111,6 +116,8 @@ def scan_problems(points, source: str = "points") -> list[str]:
     out = []
     if len(P) == 0:
         return [f"{source}: the scan is empty"]
+    if max_range is not None and max_range < 0.999 * _MAX_PLAUSIBLE_MEDIAN_RANGE:
+        return _field_problems(P, source)
     xyz = np.asarray(P[:, :3], np.float64)
     sq = np.einsum("ij,ij->i", xyz, xyz)  # squared range: the median is all that is needed
     sq = sq[np.isfinite(sq)]
@@ -122,6 +129,11 @@ def scan_problems(points, source: str = "points") -> list[str]:
         out.append(f"{source}: median range {med:.0f} m is far beyond a LiDAR's (a VLP-16 "
                    "reaches 100 m): the scan is probably in millimetres; divide x, y, z by "
                    "1000")
+    return out + _field_problems(P, source)
+
+
+def _field_problems(P: np.ndarray, source: str) -> list[str]:
+    out = []
     if len(P) > 100 and not np.any(P[:, 3]):
         out.append(f"{source}: intensity (column 3) is 0 everywhere: the file has no "
                    "intensity field; the 'ground' road estimate needs it")
