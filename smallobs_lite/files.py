@@ -130,6 +130,13 @@ def encode_image(img: np.ndarray, ext: str = ".png", quality: int = 92) -> bytes
         # images, and fastest (measured: 26 ms vs 37 ms for a 1280x720 frame).
         params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
                   cv2.IMWRITE_PNG_STRATEGY_RLE]
+        if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV 4.11+; libpng tries all five else
+            # One row filter instead of libpng choosing among all five per row: "sub" on
+            # colour (24 vs 34 ms for a rendered 1280x720 frame, 4 % larger), none on
+            # labels and instance ids, whose flat runs the RLE already takes (1.5 vs 7 ms
+            # and 3.5 vs 17 ms). PNG is lossless: the pixels read back are the same.
+            params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB if arr.ndim == 3
+                       else cv2.IMWRITE_PNG_FILTER_NONE]
     elif ext in (".jpg", ".jpeg"):
         params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
     else:

@@ -94,3 +94,23 @@ def test_bad_inputs_name_the_file(sample, tmp_path):
         load_kitti_frame(tmp_path / "k", 1)
     with pytest.raises(ValueError, match="1280x720 px but the calibration says 640x720"):
         frame_input(fr, small)
+
+
+def test_png_encoding_is_lossless_for_every_kind_the_generator_writes(sample, tmp_path):
+    """Colour (row filter "sub"), labels and instance ids (no filter, uint16 too): the
+    pixels read back are the ones written, on a rendered sample frame and on noise (the
+    filters only change how well the bytes compress, never what they decode to)."""
+    import cv2
+
+    from smallobs_lite.files import encode_image, read_image, read_label, read_uint16_png
+
+    _, fr = sample
+    rng = np.random.default_rng(0)
+    cases = [(fr.image, read_image), (fr.label, read_label),
+             (rng.integers(0, 256, (37, 53, 3), dtype=np.uint8), read_image),
+             (rng.integers(0, 65536, (37, 53), dtype=np.uint16), read_uint16_png)]
+    for i, (img, read) in enumerate(cases):
+        path = tmp_path / f"{i}.png"
+        path.write_bytes(encode_image(img))
+        assert np.array_equal(read(path), img), i
+        assert cv2.imread(str(path), cv2.IMREAD_UNCHANGED).dtype == img.dtype

@@ -68,6 +68,22 @@ def vlp16_directions(sensor: VLP16 = VLP16(), start_azimuth_deg: float = 180.0):
     return snap(dirs, DIRECTION_STEP), np.tile(np.arange(16), F), np.repeat(np.arange(F), 16)
 
 
+_SWEEP_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _sweep_directions(sensor: VLP16) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`vlp16_directions`' directions and laser ids, computed once per sensor (the
+    same values; read-only): a sequence casts the same sweep from every pose."""
+    key = (sensor.azimuth_step_deg,)
+    hit = _SWEEP_CACHE.get(key)
+    if hit is None:
+        dirs, laser, _ = vlp16_directions(sensor)
+        for a in (dirs, laser):
+            a.setflags(write=False)
+        hit = _SWEEP_CACHE[key] = (dirs, laser)
+    return hit
+
+
 def _snapped_pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rotation and translation of a 4x4 pose snapped to the ray grids: a direction on
     the grid times this rotation is exact in float64 (22-bit by 22-bit products, sums
@@ -93,7 +109,7 @@ def simulate_vlp16(world: World, T_world_lidar: np.ndarray, rng: np.random.Gener
                    sensor: VLP16 = VLP16()) -> LidarScan:
     """Cast one VLP-16 sweep from pose ``T_world_lidar`` (4x4) into ``world``."""
     o3d = _o3d()
-    dirs_l, laser, _ = vlp16_directions(sensor)
+    dirs_l, laser = _sweep_directions(sensor)
     R, t = _snapped_pose(T_world_lidar)
     dirs_w = dirs_l @ R.T  # exact: see _snapped_pose
     rays = np.concatenate([np.broadcast_to(t, dirs_w.shape), dirs_w], axis=1).astype(np.float32)
@@ -234,10 +250,17 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     t = t.astype(np.float32)
     import torch
 
-    # World ray directions (N, 3): exact in float64 (see _snapped_pose), then float32.
-    # In torch, not numpy: OpenBLAS's threads would spin on the cores the ray caster needs.
-    D = (torch.from_numpy(_camera_rays(K, width, height)) @ torch.from_numpy(R.T)).float()
-    rays = torch.cat([torch.from_numpy(t).expand_as(D), D], dim=1).numpy()
+    # World ray directions (N, 3): exact in float64 (see _snapped_pose), rounded to float32
+    # as they are copied into the caster's (N, 6) rays beside the origin (no float32 and
+    # concatenated temporaries). In torch, not numpy: OpenBLAS's threads would spin on the
+    # cores the ray caster needs.
+    D64 = torch.mm(torch.from_numpy(_camera_rays(K, width, height)), torch.from_numpy(R.T))
+    ray_t = torch.empty((D64.shape[0], 6), dtype=torch.float32)
+    ray_t[:, :3] = torch.from_numpy(t)
+    D = ray_t[:, 3:]
+    D.copy_(D64)
+    del D64
+    rays = ray_t.numpy()
     hit = world.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=NTHREADS)
     t_hit = hit["t_hit"].numpy()
     found = np.isfinite(t_hit)
