@@ -81,7 +81,7 @@ class RingScan:
     key: tuple = ()  # LidarParams.scan_key() of the parameters used
     #: Per-position geometry the later stages share (:func:`scan_xyz`, :func:`scan_heights`),
     #: computed once per scan and points array.
-    memo: dict = field(default_factory=dict, repr=False, compare=False)
+    memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def ring_of(self) -> np.ndarray:

@@ -83,7 +83,7 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
     by its inliers within ``distance`` [m] among an evenly strided subsample; the winner
     (the first of the best, ties broken by order) is refitted by least squares to all its
     inliers: the normal is the eigenvector of the smallest eigenvalue of their 3 x 3
-    scatter matrix (the same plane as the SVD of the centred points, to ~1e-15, at a fifth
+    scatter matrix (the plane the SVD of the centred points gives, to ~1e-14, at a fifth
     of the cost).
 
     Parameters
