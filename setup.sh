@@ -61,7 +61,7 @@ STAMP="$VENV/.smallobs_stamp"
 WANT=$(cat "$ROOT/environment.txt" "$ROOT/pyproject.toml" | "$VPY" -c 'import hashlib,sys; print(hashlib.sha256(sys.stdin.buffer.read()).hexdigest())')
 if [ "$(cat "$STAMP" 2>/dev/null || true)" != "$WANT" ] || ! "$VPY" -c 'import smallobs_lite' >/dev/null 2>&1; then
   # --no-compile, then one compileall on every core below: pip compiles each package's
-  # bytecode on one core (101 s against 88 s for this set-up on 2 cores, measured).
+  # bytecode on one core (101 s against about 91 s for this set-up on 2 cores, measured).
   PIP=("$VPY" -m pip install --progress-bar off -q --disable-pip-version-check --no-compile)
   start=$(date +%s)
   # torch first, by exact version: an unpinned torch would pull a multi-GB CUDA build.
@@ -76,10 +76,12 @@ if [ "$(cat "$STAMP" 2>/dev/null || true)" != "$WANT" ] || ! "$VPY" -c 'import s
   "$VPY" -c 'import smallobs_lite.course.environment as e; e.configure_jupyterlab()' \
     || die "could not write the JupyterLab settings into $VENV"
   # The bytecode pip would have written, on every core (so that a read-only, shared venv
-  # does not compile on every import). Its exit status is not checked: packages ship files
-  # for newer Pythons (torch's py312_intrinsics.py) that pip skips just the same.
-  "$VPY" -m compileall -q -j 0 "$("$VPY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" \
-    >/dev/null 2>&1 || true
+  # does not compile on every import). torch ships a file for Python 3.12+ that pip skips
+  # just the same. A failure costs only speed: it is reported, and set-up goes on.
+  SITE=$("$VPY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+  if ! "$VPY" -m compileall -q -j 0 -x 'py312_intrinsics\.py$' "$SITE" >"$VENV/.compileall.log" 2>&1; then
+    say "warning: some bytecode was not precompiled (imports compile it instead): see $VENV/.compileall.log"
+  fi
   echo "$WANT" > "$STAMP"
   say "environment ready in $(( $(date +%s) - start )) s ($(du -sh "$VENV" 2>/dev/null | cut -f1))"
 fi

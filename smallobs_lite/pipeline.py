@@ -139,7 +139,7 @@ def diagnose(points, params: MethodParams, plane, road, calib=None, T_cam_lidar=
     # The ring scan's float32 ranges bound every range when it holds every row.
     bound = float(rs.range.max()) if rs is not None and rs.index.size == len(P) and \
         rs.index.size else None
-    warn = scan_problems(P, "scan", max_range=bound)
+    warn = scan_problems(P, "scan", range_bound=bound)
     out = {"plane_tilt_deg": None, "sensor_height_m": None, "ground_points": None,
            "road_share_of_ground": None, "in_view_share": None}
     if plane is not None:
@@ -255,6 +255,7 @@ def run_frame(frame, calib: Calibration | None = None, params: MethodParams | No
     t["total"] = (time.perf_counter() - t0) * 1e3
     diag = diagnose(P, prm, plane, road, calib, T_cam_lidar, rs=rs) if detector is None else \
         diagnose(P, prm, None, None, calib, T_cam_lidar, fitted=False) | {"detector": "user"}
+    rs.memo.clear()  # the shared coordinates and heights: not kept with the result
     for w in diag["warnings"]:  # nothing silent (a refused plane has warned already)
         if not w.startswith(_PLANE_REFUSED):
             warnings.warn(f"run_frame: {w}", stacklevel=2)

@@ -208,23 +208,57 @@ def test_the_millimetre_check_counts_before_it_takes_the_median():
     assert not scan_problems(scan(4, 6)) and not scan_problems(scan(5, 6))
 
 
-def test_the_ground_plane_refit_is_the_least_squares_plane_of_its_inliers():
-    """The refit (eigenvector of the inliers' scatter matrix) is the plane an SVD of the
-    centred inliers gives, to 1e-12, on tilted noisy floors with outliers."""
+def test_the_ground_plane_refit_is_the_least_squares_plane_of_its_points():
+    """The refit (eigenvector of the points' scatter matrix) is the plane an SVD of the
+    same centred points gives, to 1e-12, on tilted noisy floors; and RANSAC's plane is
+    that refit of its inliers (outliers, obstacles and walls, left out)."""
+    from smallobs_lite.lidar.road import _least_squares_normal
+
     for seed in range(5):
         rng = np.random.default_rng(seed)
         xy = rng.uniform(-20, 20, (3000, 2))
         a, b = rng.uniform(-0.1, 0.1, 2)
         z = a * xy[:, 0] + b * xy[:, 1] - 1.7 + rng.normal(0, 0.02, 3000)
         pts = np.column_stack([xy, z])
+        normal, c = _least_squares_normal(pts)
+        assert np.allclose(c, pts.mean(axis=0), rtol=0, atol=1e-13)
+        ref = np.linalg.svd(pts - c)[2][2]
+        assert min(np.abs(normal - ref).max(), np.abs(normal + ref).max()) < 1e-12, seed
+        assert np.linalg.norm(normal) == pytest.approx(1.0, abs=1e-15)
         pts[:300, 2] += rng.uniform(0.2, 2.0, 300)  # obstacles and walls
         plane, inl = fit_plane_ransac(pts, 0.08, 200)
-        c = pts[inl].mean(axis=0)
-        normal = np.linalg.svd(pts[inl] - c)[2][2]
-        ref = np.append(normal, -normal @ c)
-        ref = -ref if ref[2] < 0 else ref
-        assert np.abs(plane - ref).max() < 1e-12, (seed, plane, ref)
-        assert np.linalg.norm(plane[:3]) == pytest.approx(1.0, abs=1e-15)
+        assert not inl[:300].any() and inl[300:].mean() > 0.99
+        assert abs(plane[2] - 1 / np.sqrt(1 + a * a + b * b)) < 1e-3
+        assert plane[3] == pytest.approx(1.7 * plane[2], abs=0.01)
+
+
+def test_hypotheses_are_counted_alike_with_and_without_bit_counting(monkeypatch):
+    """The inlier counts by popcount (numpy 2's bitwise_count) are count_nonzero's, and the
+    fallback for older numpy gives the same plane."""
+    from smallobs_lite.lidar import road
+
+    rng = np.random.default_rng(3)
+    flags = rng.random((200, 2093)) < rng.random((200, 1))
+    assert np.array_equal(road._count_per_row(flags), np.count_nonzero(flags, axis=1))
+    seq = sample_sequence("test", 0)
+    xyz, near = road.plane_candidates(seq.read_points(seq.indices[5]), sol.LidarParams())
+    with_bits = fit_plane_ransac(xyz[near], 0.08, 200)[0]
+    monkeypatch.delattr(np, "bitwise_count", raising=False)
+    assert np.array_equal(road._count_per_row(flags), np.count_nonzero(flags, axis=1))
+    assert np.array_equal(fit_plane_ransac(xyz[near], 0.08, 200)[0], with_bits)
+
+
+def test_the_millimetre_check_skips_its_median_only_below_the_limit():
+    """range_bound (run_frame: the ring scan's largest range) below 249.75 m skips the
+    median; at the limit the full check runs (and warns on a scan in millimetres)."""
+    P = np.zeros((200, 5), np.float32)
+    P[:, 0] = 1000.0
+    P[:, 3:] = 1
+    assert any("millimetres" in w for w in scan_problems(P, range_bound=249.8))
+    assert any("millimetres" in w for w in scan_problems(P, range_bound=None))
+    near = P.copy()
+    near[:, 0] = 240.0
+    assert scan_problems(near, range_bound=240.0) == scan_problems(near) == []
 
 
 def test_the_ground_plane_is_checked():

@@ -99,16 +99,17 @@ def check_points(points, source: str = "points", invalid: str = "raise") -> np.n
 _MAX_PLAUSIBLE_MEDIAN_RANGE = 250.0
 
 
-def scan_problems(points, source: str = "points", max_range: float | None = None
+def scan_problems(points, source: str = "points", range_bound: float | None = None
                   ) -> list[str]:
     """What looks wrong with a (valid, (N, 5)) scan, each with its likely cause and fix:
     units (a median range far beyond a LiDAR's), no intensity, no ring field. Empty when
     nothing does. Readers warn with these; :func:`smallobs_lite.pipeline.run_frame`
     records them in its diagnostics.
 
-    ``max_range``: the largest range [m] of every point, when the caller has it
-    (``run_frame``: its ring scan's float32 ranges); well below the limit, no median is
-    needed and none is computed.
+    ``range_bound``: a bound [m] on the range of every point, when the caller has one
+    (``run_frame``: the largest of its ring scan's float32 ranges, when that holds every
+    row). Below 249.75 m no median can reach the 250 m limit, so none is computed. Not
+    a sensor's maximum range: a scan in millimetres has ranges far beyond it.
 
     Explained in ``notebooks/08_your_own_data.ipynb``.
     """
@@ -116,7 +117,7 @@ def scan_problems(points, source: str = "points", max_range: float | None = None
     out = []
     if len(P) == 0:
         return [f"{source}: the scan is empty"]
-    if max_range is not None and max_range < 0.999 * _MAX_PLAUSIBLE_MEDIAN_RANGE:
+    if range_bound is not None and range_bound < 0.999 * _MAX_PLAUSIBLE_MEDIAN_RANGE:
         return _field_problems(P, source)
     xyz = np.asarray(P[:, :3], np.float64)
     sq = np.einsum("ij,ij->i", xyz, xyz)  # squared range: the median is all that is needed

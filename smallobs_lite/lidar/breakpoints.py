@@ -333,27 +333,31 @@ def scan_for(points, params: LidarParams, rs: RingScan | None = None) -> RingSca
 
 def scan_xyz(points, rs: RingScan) -> np.ndarray:
     """(n, 3) float64 x, y, z [m] of each scan position (the rows ``rs.index``): the values
-    of ``points[rs.index, :3]``. Computed once per ``points`` array and kept in ``rs.memo``
-    (the road estimate and the height gate both need them); do not modify it."""
+    of ``points[rs.index, :3]``, read-only. Kept in ``rs.memo`` for the same ``points``
+    array and ring order (the road estimate and the height gate both need them); like the
+    ring scan itself, they describe ``points`` as they were when first asked for."""
     hit = rs.memo.get("xyz")
-    if hit is not None and hit[0] is points:
-        return hit[1]
+    if hit is not None and hit[0] is points and hit[1] is rs.index:
+        return hit[2]
     # Whole rows, then the slice: numpy's mixed fancy-and-slice indexing is 2x slower.
     xyz = np.take(np.asarray(points), rs.index, axis=0)[:, :3].astype(np.float64)
-    rs.memo["xyz"] = (points, xyz)  # holding points: its id cannot be reused meanwhile
+    xyz.setflags(write=False)
+    rs.memo["xyz"] = (points, rs.index, xyz)  # holding points: its id is not reused
     return xyz
 
 
 def scan_heights(points, rs: RingScan, plane) -> np.ndarray:
     """(n,) float64 height [m] of each scan position above ``plane`` (a, b, c, d):
-    ``scan_xyz(points, rs) @ (a, b, c) + d``, computed once per points array and plane."""
+    ``scan_xyz(points, rs) @ (a, b, c) + d``, read-only; the last plane's are kept in
+    ``rs.memo`` (as :func:`scan_xyz`)."""
     plane = np.asarray(plane, dtype=np.float64)
-    key = ("heights", plane.tobytes())
-    hit = rs.memo.get(key)
-    if hit is not None and hit[0] is points:
-        return hit[1]
+    key = plane.tobytes()
+    hit = rs.memo.get("heights")
+    if hit is not None and hit[0] is points and hit[1] is rs.index and hit[2] == key:
+        return hit[3]
     h = scan_xyz(points, rs) @ plane[:3] + plane[3]
-    rs.memo[key] = (points, h)
+    h.setflags(write=False)
+    rs.memo["heights"] = (points, rs.index, key, h)
     return h
 
 

@@ -83,7 +83,7 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
     by its inliers within ``distance`` [m] among an evenly strided subsample; the winner
     (the first of the best, ties broken by order) is refitted by least squares to all its
     inliers: the normal is the eigenvector of the smallest eigenvalue of their 3 x 3
-    scatter matrix (the plane the SVD of the centred points gives, to ~1e-14, at a fifth
+    scatter matrix (the plane the SVD of the centred points gives, to ~1e-13, at a fifth
     of the cost).
 
     Parameters
@@ -98,6 +98,7 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
     plane (4,) ``(a, b, c, d)`` with a unit normal pointing up (c >= 0), and the (M,) bool
     inliers of the refitted plane.
     """
+    xyz = np.asarray(xyz, dtype=np.float64)
     m = len(xyz)
     if m < 3:
         raise ValueError(f"xyz: a plane needs at least 3 points, got {m}")
@@ -130,7 +131,8 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
     inl = np.abs(xyz @ n[best] + d[best]) < distance
     if inl.sum() >= 3:
         normal, c = _least_squares_normal(np.compress(inl, xyz, axis=0))
-        plane = np.append(normal, -normal @ c)
+        # Three products summed in this order, not a BLAS dot (whose order is its kernel's).
+        plane = np.append(normal, -(normal[0] * c[0] + normal[1] * c[1] + normal[2] * c[2]))
         inl = np.abs(xyz @ plane[:3] + plane[3]) < distance
     else:
         plane = np.append(n[best], d[best])
@@ -150,10 +152,11 @@ def _least_squares_normal(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit normal and centroid of the least-squares plane through (K, 3) points: the
     eigenvector of the smallest eigenvalue of their scatter matrix.
 
-    Every sum is numpy's pairwise sum over a contiguous row of a (3, K) copy, whose order
-    is fixed; a BLAS product (``D @ D.T``) would sum in its kernel's order, which differs
-    between CPUs (the planes would then differ in their last bits; this way they repeat
-    exactly, as ``tests/test_recordings.py`` checks under narrowed dispatch)."""
+    Every sum is numpy's pairwise sum over a contiguous row of a (3, K) copy, in a fixed
+    order; a BLAS product (``D @ D.T``) sums in its kernel's order, which differs between
+    CPUs, and gave planes that differ in their last bits under narrowed dispatch. The 3 x 3
+    eigenproblem is LAPACK's: its planes were found to repeat bit for bit there
+    (``tests/test_recordings.py``), which is a check, not a guarantee for every CPU."""
     D = np.ascontiguousarray(pts.T)
     c = np.add.reduce(D, axis=1) / D.shape[1]
     D -= c[:, None]
