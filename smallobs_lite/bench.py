@@ -33,7 +33,8 @@ def median_time(fn, repeats: int = 30, warmup: int = 3) -> float:
 
 
 def bench_lidar(repeats: int = 30) -> dict[str, float]:
-    """Breakpoints + segments (vectorised vs the plain loop), RANSAC and confidence maps."""
+    """Breakpoints + segments (vectorised vs the plain loop), run_frame on the sample, the full
+    sweep and a KITTI-size scan, RANSAC and confidence maps."""
     from .data.paths import sample_sequence
     from .lidar import ring_kernel
     from .lidar.baselines import ransac_obstacles
@@ -41,6 +42,7 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
     from .lidar.segments import obstacle_segments
     from .maps.confidence import confidence_map
     from .pipeline import run_frame
+    from .synth.fixtures import hdl64_scan
     from .synth.sensors import full_sweep
 
     out: dict[str, float] = {}
@@ -83,6 +85,23 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
         out[f"{name}_loop"] = median_time(lambda p=pts: breakpoints_loop(p), 5, 1)
         out[f"{name}_ransac"] = median_time(lambda p=pts: ransac_obstacles(p, road="none"),
                                             max(3, repeats // 5), 1)
+    # A KITTI-size scan (the issue's 120k-point row): the HDL-64E fixture of chapter 08,
+    # made here (no real KITTI scan ships), through the default path.
+    xyzr, ring, _ = hdl64_scan(0)
+    kitti = np.column_stack([xyzr, ring.astype(np.float32)])
+    kt: dict[str, list[float]] = {}
+
+    def timed_kitti():
+        for k, v in run_frame(kitti).timings.items():
+            kt.setdefault(k, []).append(v * 1e-3)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        timed_kitti()  # warm-up, outside the medians
+        kt.clear()
+        out["kitti_run_frame"] = median_time(timed_kitti, max(3, repeats // 2), warmup=0)
+    out["kitti_points"] = float(len(kitti))
+    out["kitti_plane"] = float(np.median(kt["plane"]))
     rng = np.random.default_rng(0)
     anchors = np.stack([rng.uniform(5, 50, 300), rng.uniform(-8, 8, 300),
                         rng.uniform(-1.7, -1.3, 300)], 1)
@@ -434,6 +453,8 @@ def _report_lidar(frames: int, repeats: int, cores: int) -> None:
         parts = [(k[len(head):], v) for k, v in r.items() if k.startswith(head)]
         print("      its stages (medians of run_frame's timings): " + ", ".join(
             f"{k} {v * 1e3:.2f}" for k, v in parts) + " ms")
+    print(f"  KITTI-size scan (HDL-64E fixture, {int(r['kitti_points'])} points): ground plane "
+          f"{r['kitti_plane'] * 1e3:.2f} ms, run_frame {r['kitti_run_frame'] * 1e3:.2f} ms")
     for sigma in (5, 7):
         print(f"  confidence map, 300 points, sigma {sigma} px: "
               f"{r[f'cmap_300_sigma{sigma}'] * 1e3:.2f} ms")

@@ -31,3 +31,6 @@ def test_lidar_bench_reports_run_frames_own_stages():
         head = f"{scan}_stage_"
         stages = {k[len(head):] for k in r if k.startswith(head)}
         assert stages == {"breakpoints", "plane", "road", "segments"}, stages
+    # The KITTI-size row: a 64-ring scan of more than 120k points, its plane inside run_frame.
+    assert r["kitti_points"] > 120_000
+    assert 0 < r["kitti_plane"] < r["kitti_run_frame"]
