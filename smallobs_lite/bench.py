@@ -41,7 +41,6 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
     from .lidar.breakpoints import breakpoints_loop, detect_breakpoints
     from .lidar.segments import obstacle_segments
     from .maps.confidence import confidence_map
-    from .pipeline import run_frame
     from .synth.fixtures import hdl64_scan
     from .synth.sensors import full_sweep
 
@@ -66,22 +65,9 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
                 repeats)
         # The path users run by default: ground plane, road estimate and all (the full
         # sweep's room has no asphalt, and run_frame says so: not what is timed here).
-        stages: dict[str, list[float]] = {}
-
-        def timed(p=pts, stages=stages):
-            for k, v in run_frame(p).timings.items():
-                stages.setdefault(k, []).append(v * 1e-3)
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            for _ in range(3):  # warm-up, outside the stage medians too
-                timed()
-            stages.clear()
-            out[f"{name}_run_frame"] = median_time(timed, repeats, warmup=0)
-        # Where run_frame's time goes: its own per-stage timings, over the same calls.
+        out[f"{name}_run_frame"], stages = _run_frame_medians(pts, repeats, warmup=3)
         for k, v in stages.items():
-            if k != "total":
-                out[f"{name}_stage_{k}"] = float(np.median(v))
+            out[f"{name}_stage_{k}"] = v
         out[f"{name}_loop"] = median_time(lambda p=pts: breakpoints_loop(p), 5, 1)
         out[f"{name}_ransac"] = median_time(lambda p=pts: ransac_obstacles(p, road="none"),
                                             max(3, repeats // 5), 1)
@@ -89,19 +75,9 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
     # made here (no real KITTI scan ships), through the default path.
     xyzr, ring, _ = hdl64_scan(0)
     kitti = np.column_stack([xyzr, ring.astype(np.float32)])
-    kt: dict[str, list[float]] = {}
-
-    def timed_kitti():
-        for k, v in run_frame(kitti).timings.items():
-            kt.setdefault(k, []).append(v * 1e-3)
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        timed_kitti()  # warm-up, outside the medians
-        kt.clear()
-        out["kitti_run_frame"] = median_time(timed_kitti, max(3, repeats // 2), warmup=0)
+    out["kitti_run_frame"], stages = _run_frame_medians(kitti, max(3, repeats // 2), warmup=1)
     out["kitti_points"] = float(len(kitti))
-    out["kitti_plane"] = float(np.median(kt["plane"]))
+    out["kitti_plane"] = stages["plane"]
     rng = np.random.default_rng(0)
     anchors = np.stack([rng.uniform(5, 50, 300), rng.uniform(-8, 8, 300),
                         rng.uniform(-1.7, -1.3, 300)], 1)
@@ -109,6 +85,27 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
         out[f"cmap_300_sigma{sigma:.0f}"] = median_time(
             lambda s=sigma: confidence_map(anchors, seq.calibration, sigma=s), repeats)
     return out
+
+
+
+def _run_frame_medians(points, repeats: int, warmup: int) -> tuple[float, dict[str, float]]:
+    """Median seconds of ``run_frame(points)`` (the default path) and, over the same calls,
+    of each of its own stage timings; the ``warmup`` calls count in neither."""
+    from .pipeline import run_frame
+
+    stages: dict[str, list[float]] = {}
+
+    def timed():
+        for k, v in run_frame(points).timings.items():
+            stages.setdefault(k, []).append(v * 1e-3)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for _ in range(warmup):
+            timed()
+        stages.clear()
+        total = median_time(timed, repeats, warmup=0)
+    return total, {k: float(np.median(v)) for k, v in stages.items() if k != "total"}
 
 
 _FIRST_CALL = """
