@@ -136,16 +136,16 @@ def diagnose(points, params: MethodParams, plane, road, calib=None, T_cam_lidar=
 
     lp = params.lidar
     P = np.asarray(points)
-    # The ring scan's float32 ranges bound every range when it holds every row.
-    bound = float(rs.range.max()) if rs is not None and rs.index.size == len(P) and \
-        rs.index.size else None
-    warn = scan_problems(P, "scan", range_bound=bound)
+    # A ring scan that holds every row: its float32 ranges bound every range, and the
+    # road estimate's heights cover every point.
+    whole = rs is not None and rs.index.size == len(P) > 0
+    warn = scan_problems(P, "scan", range_bound=float(rs.range.max()) if whole else None)
     out = {"plane_tilt_deg": None, "sensor_height_m": None, "ground_points": None,
            "road_share_of_ground": None, "in_view_share": None}
     if plane is not None:
         out["plane_tilt_deg"] = round(plane_tilt_deg(plane), 3)
         out["sensor_height_m"] = round(float(plane[3]), 3)
-        if rs is not None and rs.index.size == len(P):
+        if whole:
             ground = np.zeros(len(P), bool)
             ground[rs.index] = np.abs(scan_heights(points, rs, plane)) < lp.plane_distance
         else:
