@@ -173,8 +173,9 @@ _RAY_CACHE: dict[tuple, np.ndarray] = {}
 
 
 def _camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Unit ray directions (H*W, 3) float64 in the camera frame, snapped to
-    :data:`~smallobs_lite.synth.world.DIRECTION_STEP`, cached per camera."""
+    """Unit ray directions in the camera frame, snapped to
+    :data:`~smallobs_lite.synth.world.DIRECTION_STEP`, cached per camera: (3, H*W) float64,
+    one contiguous row per axis, so that a pose rotates them row by row."""
     key = (tuple(np.round(K.ravel(), 9)), width, height)
     d = _RAY_CACHE.get(key)
     if d is None:
@@ -183,6 +184,7 @@ def _camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
         d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
         d = d.reshape(-1, 3)
         d = snap(d / np.sqrt(_dot3(d, d))[:, None], DIRECTION_STEP)
+        d = np.ascontiguousarray(d.T)
         if len(_RAY_CACHE) > 4:
             _RAY_CACHE.clear()
         _RAY_CACHE[key] = d
@@ -250,23 +252,36 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     t = t.astype(np.float32)
     import torch
 
-    # World ray directions (N, 3): exact in float64 (see _snapped_pose), rounded to float32
-    # as they are copied into the caster's (N, 6) rays beside the origin (no float32 and
-    # concatenated temporaries). In torch, not numpy: OpenBLAS's threads would spin on the
-    # cores the ray caster needs.
-    D64 = torch.mm(torch.from_numpy(_camera_rays(K, width, height)), torch.from_numpy(R.T))
-    ray_t = torch.empty((D64.shape[0], 6), dtype=torch.float32)
-    ray_t[:, :3] = torch.from_numpy(t)
-    D = ray_t[:, 3:]
-    D.copy_(D64)
-    del D64
-    rays = ray_t.numpy()
-    hit = world.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=NTHREADS)
+    # World ray directions: exact in float64 (see _snapped_pose), so they are formed one
+    # axis at a time from the camera's contiguous rows (the same values as a matrix
+    # product, without its (N, 3) float64 temporary), rounded to float32 once, and kept
+    # as contiguous rows for the shading below. In torch, not numpy: OpenBLAS's threads
+    # would spin on the cores the ray caster needs.
+    d_cam = torch.from_numpy(_camera_rays(K, width, height))
+    N = d_cam.shape[1]
+    D = torch.empty((3, N), dtype=torch.float32)
+    acc = torch.empty(N, dtype=torch.float64)
+    for j in range(3):
+        torch.mul(d_cam[0], float(R[j, 0]), out=acc)
+        acc.add_(d_cam[1], alpha=float(R[j, 1]))
+        acc.add_(d_cam[2], alpha=float(R[j, 2]))
+        D[j].copy_(acc)
+    del acc
+    # The caster's (N, 6) rays, origin beside direction, interleaved by OpenCV (several
+    # times faster than a strided copy in torch or numpy).
+    Dn = D.numpy()
+    rays = cv2.merge([np.full(N, v, np.float32) for v in t] + [Dn[0], Dn[1], Dn[2]])
+    hit = world.scene.cast_rays(o3d.core.Tensor.from_numpy(rays.reshape(N, 6)),
+                                nthreads=NTHREADS)
+    del rays
     t_hit = hit["t_hit"].numpy()
     found = np.isfinite(t_hit)
     gid = hit["geometry_ids"].numpy().astype(np.int64)
     gid[~found] = world.table["miss"]
-    n = hit["primitive_normals"].numpy()
+    # The normals as one contiguous row per axis, as the directions: the shading's
+    # element-wise kernels run several times faster on contiguous rows than on columns.
+    n_t = torch.from_numpy(np.ascontiguousarray(hit["primitive_normals"].numpy().T))
+    del hit
     t1 = time.perf_counter()
 
     # Shading runs in torch: its element-wise kernels use both cores, numpy's only one.
@@ -275,16 +290,18 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     th = torch.from_numpy(t_hit)
     found_t = torch.from_numpy(found)
     t_safe = torch.where(found_t, th, 0.0)
-    dx, dy, dz = D[:, 0], D[:, 1], D[:, 2]
+    dx, dy, dz = D[0], D[1], D[2]
     px, py, pz = t_safe * dx + float(t[0]), t_safe * dy + float(t[1]), t_safe * dz + float(t[2])
-    # One gather of a packed per-geometry table instead of one per attribute.
+    # The per-geometry attributes, one contiguous row each (a small table), gathered for
+    # every pixel.
     colour = _srgb255(tab["rgb"])
     colour[tab["miss"]] = _srgb255(np.array([0.55, 0.70, 0.92], np.float32))
     packed = np.column_stack([colour, tab["texture"], tab["tex_kind"] == TEX_GROUND,
                               tab["label"], tab["instance"]]).astype(np.float32)
-    per_px = torch.index_select(torch.from_numpy(packed), 0, gid_t)
-    ground = per_px[:, 4] > 0.5
-    obstacle = per_px[:, 5] >= 2
+    per_px = [torch.index_select(row, 0, gid_t)
+              for row in torch.from_numpy(np.ascontiguousarray(packed.T))]
+    ground = per_px[4] > 0.5
+    obstacle = per_px[5] >= 2
     flat = obstacle & ground
     # A camouflaged obstacle has the asphalt's texture, but not the patch of it that lies
     # behind it: shifting its lookup makes the outline a texture seam, as on a real stone.
@@ -297,10 +314,10 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     tex = 0.6 * w_fine * torch.from_numpy(_sample_wrap(fine, a * 25, b * 25)).reshape(-1)
     tex += 0.4 * torch.from_numpy(_sample_wrap(coarse, a * 2.0, b * 2.0)).reshape(-1)
     # Lambert term with normals turned towards the camera.
-    n_t = torch.from_numpy(n)
     sun = torch.from_numpy(world.sun.astype(np.float32))
-    ndotd = _dot3(n_t, D)  # its sign decides the lit side: one summation order
-    ndots = n_t[:, 0] * sun[0] + n_t[:, 1] * sun[1] + n_t[:, 2] * sun[2]
+    # Its sign decides the lit side: one summation order, as _dot3.
+    ndotd = n_t[0] * D[0] + n_t[1] * D[1] + n_t[2] * D[2]
+    ndots = n_t[0] * sun[0] + n_t[1] * sun[1] + n_t[2] * sun[2]
     diffuse = torch.clamp(torch.where(ndotd > 0, -ndots, ndots), min=0)
     # Camouflaged obstacles (the asphalt's texture kind on an obstacle) are shaded like the
     # road around them: only their outline, cast shadow and the LiDAR give them away.
@@ -308,17 +325,17 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     if world.shadow is not None:
         diffuse = _shadowed(world, diffuse, found_t & ~obstacle, obstacle & found_t, px, py,
                             pz, sun, height, width)
-    gain = (1.0 + per_px[:, 3] * tex) * (world.ambient + world.direct * diffuse)
+    gain = (1.0 + per_px[3] * tex) * (world.ambient + world.direct * diffuse)
     # Sky (the table's "miss" row holds its colour): brighter towards the zenith.
     exposure = world.exposure if exposure is None else exposure
     gain = torch.where(found_t, gain, 0.9 + 0.1 * torch.clamp(dz, 0, 1)) * float(exposure)
     # sRGB(c * g) = sRGB(c) * g^(1/2.2): gamma is applied to the few geometry colours and
     # to the one gain per pixel instead of to three channels per pixel.
     g = torch.pow(torch.clamp(gain, min=0), 1 / 2.2)
-    rgb = per_px[:, :3] * g[:, None]
-    img = torch.clamp(rgb, 0, 255).to(torch.uint8).numpy().reshape(height, width, 3)
-    label = per_px[:, 5].to(torch.uint8).numpy().reshape(height, width)
-    inst = per_px[:, 6].to(torch.int32).numpy().astype(np.uint16).reshape(height, width)
+    planes = [torch.clamp(per_px[c] * g, 0, 255).to(torch.uint8).numpy() for c in range(3)]
+    img = cv2.merge(planes).reshape(height, width, 3)  # interleaved: faster than a copy
+    label = per_px[5].to(torch.uint8).numpy().reshape(height, width)
+    inst = per_px[6].to(torch.int32).numpy().astype(np.uint16).reshape(height, width)
     img = cv2.GaussianBlur(img, (3, 3), 0.6)  # lens softness; also anti-aliases edges
     depth = np.where(found, t_hit, np.float32(np.inf)).reshape(height, width)
     if timings is not None:
