@@ -153,18 +153,18 @@ def _o3d():
     return import_open3d()
 
 
-def _sample_wrap(tile: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear lookup of a periodic tile at (H, W) maps of float coordinates [cells]."""
+def _sample_wrap(tile: np.ndarray, u, v) -> np.ndarray:
+    """Bilinear lookup of a periodic tile at (H, W) float32 torch maps of coordinates
+    [cells]."""
     import cv2
 
-    n = np.float32(tile.shape[0])
-    inv = np.float32(1.0) / n
+    n = float(np.float32(tile.shape[0]))
+    inv = float(np.float32(1.0) / np.float32(n))
 
     def wrap(x):
-        # Into [0, n): remap's own wrapping of far-out coordinates is slow, and np.mod on
-        # floats is ~15x slower than this.
-        x = x.astype(np.float32, copy=False)
-        return x - np.floor(x * inv) * n
+        # Into [0, n): remap's own wrapping of far-out coordinates is slow, and a float
+        # modulo is ~15x slower than this (in torch: both cores).
+        return (x - (x * inv).floor_() * n).numpy()
 
     return cv2.remap(tile, wrap(u), wrap(v), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
@@ -292,21 +292,21 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     t_safe = torch.where(found_t, th, 0.0)
     dx, dy, dz = D[0], D[1], D[2]
     px, py, pz = t_safe * dx + float(t[0]), t_safe * dy + float(t[1]), t_safe * dz + float(t[2])
-    # The per-geometry attributes, one contiguous row each (a small table), gathered for
-    # every pixel.
+    # The per-geometry attributes gathered for every pixel, each from its own small row
+    # (colour and texture as float32, the rest in their own types).
     colour = _srgb255(tab["rgb"])
     colour[tab["miss"]] = _srgb255(np.array([0.55, 0.70, 0.92], np.float32))
-    packed = np.column_stack([colour, tab["texture"], tab["tex_kind"] == TEX_GROUND,
-                              tab["label"], tab["instance"]]).astype(np.float32)
-    per_px = [torch.index_select(row, 0, gid_t)
-              for row in torch.from_numpy(np.ascontiguousarray(packed.T))]
-    ground = per_px[4] > 0.5
-    obstacle = per_px[5] >= 2
+    rows = np.ascontiguousarray(np.column_stack([colour, tab["texture"]]).T, np.float32)
+    per_px = [torch.index_select(row, 0, gid_t) for row in torch.from_numpy(rows)]
+    label_t = torch.index_select(torch.from_numpy(tab["label"]), 0, gid_t)
+    ground = torch.index_select(torch.from_numpy(tab["tex_kind"] == TEX_GROUND), 0, gid_t)
+    inst_t = torch.index_select(torch.from_numpy(tab["instance"].astype(np.int32)), 0, gid_t)
+    obstacle = label_t >= 2
     flat = obstacle & ground
     # A camouflaged obstacle has the asphalt's texture, but not the patch of it that lies
     # behind it: shifting its lookup makes the outline a texture seam, as on a real stone.
-    a = torch.where(ground, px + 17.3 * flat, px + py).reshape(height, width).numpy()
-    b = torch.where(ground, py + 11.1 * flat, pz).reshape(height, width).numpy()
+    a = torch.where(ground, px + 17.3 * flat, px + py).reshape(height, width)
+    b = torch.where(ground, py + 11.1 * flat, pz).reshape(height, width)
     fine, coarse = world.noise
     # The fine octave (4 cm cells) fades out where a pixel covers several cells, so that
     # distant asphalt does not sparkle from frame to frame.
@@ -334,10 +334,10 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     g = torch.pow(torch.clamp(gain, min=0), 1 / 2.2)
     planes = [torch.clamp(per_px[c] * g, 0, 255).to(torch.uint8).numpy() for c in range(3)]
     img = cv2.merge(planes).reshape(height, width, 3)  # interleaved: faster than a copy
-    label = per_px[5].to(torch.uint8).numpy().reshape(height, width)
-    inst = per_px[6].to(torch.int32).numpy().astype(np.uint16).reshape(height, width)
+    label = label_t.numpy().reshape(height, width)
+    inst = inst_t.numpy().astype(np.uint16).reshape(height, width)
     img = cv2.GaussianBlur(img, (3, 3), 0.6)  # lens softness; also anti-aliases edges
-    depth = np.where(found, t_hit, np.float32(np.inf)).reshape(height, width)
+    depth = torch.where(found_t, th, float("inf")).numpy().reshape(height, width)
     if timings is not None:
         timings["raycast"] = timings.get("raycast", 0.0) + (t1 - t0)
         timings["shading"] = timings.get("shading", 0.0) + (time.perf_counter() - t1)
