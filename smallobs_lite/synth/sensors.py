@@ -154,16 +154,25 @@ def _o3d():
 
 
 def _sample_wrap(tile: np.ndarray, u, v) -> np.ndarray:
-    """Bilinear lookup of a periodic tile at (H, W) float32 torch maps of coordinates
-    [cells]."""
+    """Bilinear lookup of a periodic tile.
+
+    Parameters
+    ----------
+    tile : (n, n) float32 periodic tile.
+    u, v : (H, W) float32 torch tensors, column and row coordinates [tile cells].
+
+    Returns
+    -------
+    (H, W) float32 numpy array of the tile's values there.
+    """
     import cv2
 
     n = float(np.float32(tile.shape[0]))
     inv = float(np.float32(1.0) / np.float32(n))
 
     def wrap(x):
-        # Into [0, n): remap's own wrapping of far-out coordinates is slow, and a float
-        # modulo is ~15x slower than this (in torch: both cores).
+        # Into [0, n): remap's own wrapping of far-out coordinates is slow, numpy's float
+        # modulo was ~15x slower than this, torch's remainder ~2x; in torch on both cores.
         return (x - (x * inv).floor_() * n).numpy()
 
     return cv2.remap(tile, wrap(u), wrap(v), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
@@ -255,8 +264,8 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     # World ray directions: exact in float64 (see _snapped_pose), so they are formed one
     # axis at a time from the camera's contiguous rows (the same values as a matrix
     # product, without its (N, 3) float64 temporary), rounded to float32 once, and kept
-    # as contiguous rows for the shading below. In torch, not numpy: OpenBLAS's threads
-    # would spin on the cores the ray caster needs.
+    # as contiguous rows for the shading below. (Up to the sign of an exactly zero
+    # component, which no product, sum or comparison below can tell apart.)
     d_cam = torch.from_numpy(_camera_rays(K, width, height))
     N = d_cam.shape[1]
     D = torch.empty((3, N), dtype=torch.float32)
