@@ -53,6 +53,50 @@ def test_probability_classes_and_minimum_size():
         OperatingPoint(0.5, 0)
 
 
+def _sweep_whole_frame(p, label, thresholds):
+    """sweep_frame's record, labelled over the whole frame at every threshold (scipy,
+    not OpenCV): (sizes, then per threshold the sorted component areas, the sorted
+    overlaps and the sorted (instance, area of its component, pixels) pairs)."""
+    from scipy.ndimage import label as cc
+
+    four = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]])
+    ids, n = cc(label == 2, structure=four)
+    out = [np.bincount(ids.ravel(), minlength=n + 1)[1:]]
+    for t in thresholds:
+        comp, m = cc(p >= t, structure=four)
+        area = np.bincount(comp.ravel(), minlength=m + 1)[1:]
+        on = (ids > 0) & (comp > 0)
+        ov = np.bincount(comp[on] - 1, minlength=m)
+        uniq, cnt = np.unique(np.stack([ids[on], comp[on]], 1), axis=0, return_counts=True)
+        pairs = sorted((int(i) - 1, int(area[c - 1]), int(k))
+                       for (i, c), k in zip(uniq, cnt, strict=True))
+        out += [sorted(area.tolist()), sorted(ov.tolist()), pairs]
+    return out
+
+
+def test_sweep_labels_each_threshold_as_the_whole_frame_would():
+    """sweep_frame labels each threshold's mask inside its own bounding box and the
+    instances inside theirs: the same components, areas, overlaps and pairs as labelling
+    the whole frame, on empty, full and scattered masks near the borders."""
+    rng = np.random.default_rng(3)
+    ts = (0.05, 0.3, 0.6, 0.95)
+    for k in range(60):
+        H, W = rng.integers(1, 40, 2)
+        p = (rng.random((H, W)) ** rng.uniform(0.3, 6)).astype(np.float32)
+        if k % 10 < 2:  # nothing, then everything above every threshold
+            p[:] = 0.99 * (k % 10)
+        lab = np.where(rng.random((H, W)) < rng.uniform(0, 0.5), 2, 1).astype(np.uint8)
+        fs = sweep_frame(p, lab, ts)
+        ref = _sweep_whole_frame(p, lab, ts)
+        assert np.array_equal(fs.sizes, ref[0]), k
+        for i in range(len(ts)):
+            area, ov, pr = fs.area[i], fs.overlap[i], fs.pairs[i]
+            assert sorted(area.tolist()) == ref[1 + 3 * i], (k, i)
+            assert sorted(ov.tolist()) == ref[2 + 3 * i], (k, i)
+            assert sorted((int(a), int(area[c]), int(n)) for a, c, n in pr) == \
+                ref[3 + 3 * i], (k, i)
+
+
 def test_sweep_counts_detections_and_false_components():
     lab = np.ones((40, 40), np.uint8)
     lab[5:8, 5:8] = 2  # instance of 9 px

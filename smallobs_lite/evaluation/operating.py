@@ -148,32 +148,23 @@ def obstacle_probability(logits: np.ndarray, size: tuple[int, int],
     return up, road
 
 
-def _components(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """4-connected components: (labels image int32, areas (n,) of components 1..n).
-
-    Labelled inside the mask's bounding box only: obstacle masks are sparse, and the
-    labelling of a whole 1280x720 frame costs ten times that of its road band."""
-    import cv2
-
-    lab = np.zeros(mask.shape, np.int32)
-    rows = np.flatnonzero(mask.any(1))
-    if not len(rows):
-        return lab, np.zeros(0, np.int64)
-    cols = np.flatnonzero(mask.any(0))
-    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    n, sub, stats, _ = cv2.connectedComponentsWithStats(
-        mask[r0:r1, c0:c1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
-    lab[r0:r1, c0:c1] = sub
-    return lab, stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
-
-
 def classes_at(p_obstacle: np.ndarray, road: np.ndarray, point: OperatingPoint) -> np.ndarray:
     """(H, W) uint8 classes (0 off-road, 1 road, 2 obstacle) at an operating point."""
+    import cv2
+
     mask = p_obstacle >= point.threshold
-    if point.min_pixels > 1 and mask.any():
-        lab, area = _components(mask)
-        keep = np.concatenate([[False], area >= point.min_pixels])
-        mask = keep[lab]
+    rows = np.flatnonzero(mask.any(1)) if point.min_pixels > 1 else ()
+    if len(rows):
+        # 4-connected components, labelled inside the mask's bounding box only: obstacle
+        # masks are sparse, and the labelling of a whole 1280x720 frame costs ten times
+        # that of its road band.
+        r0, r1 = rows[0], rows[-1] + 1
+        cols = np.flatnonzero(mask[r0:r1].any(0))
+        c0, c1 = cols[0], cols[-1] + 1
+        _, sub, stats, _ = cv2.connectedComponentsWithStats(
+            mask[r0:r1, c0:c1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+        keep = np.concatenate([[False], stats[1:, cv2.CC_STAT_AREA] >= point.min_pixels])
+        mask[r0:r1, c0:c1] = keep[sub]
     out = road.astype(np.uint8)
     out[mask] = 2
     return out
@@ -215,10 +206,15 @@ def sweep_frame(p_obstacle: np.ndarray, label: np.ndarray,
     import cv2
 
     gt = to_three_classes(label) == 2
-    ids, n = obstacle_instances(gt)
-    sizes = np.bincount(ids.ravel(), minlength=n + 1)[1:]
     gy, gx = np.nonzero(gt)
-    g_inst = ids[gy, gx] - 1
+    n, g_inst = 0, np.zeros(0, np.int64)
+    if len(gy):
+        # The instances are labelled inside the obstacles' bounding box: the same ids, in
+        # the same (raster) order, as over the whole frame.
+        r0, r1, c0, c1 = gy.min(), gy.max() + 1, gx.min(), gx.max() + 1
+        ids, n = obstacle_instances(gt[r0:r1, c0:c1])
+        g_inst = ids[gy - r0, gx - c0] - 1
+    sizes = np.bincount(g_inst, minlength=n)  # every instance pixel is a gt pixel
     # Every threshold's mask lies inside the lowest one's: label inside its bounding box.
     low = p_obstacle >= min(thresholds)
     rows, cols = np.flatnonzero(low.any(1)), np.flatnonzero(low.any(0))
@@ -229,15 +225,25 @@ def sweep_frame(p_obstacle: np.ndarray, label: np.ndarray,
         inside = (gy >= r0) & (gy < r1) & (gx >= c0) & (gx < c1)
         gy, gx, g_inst = gy[inside] - r0, gx[inside] - c0, g_inst[inside]
     for t in thresholds:
-        if not len(rows):
+        mask = crop >= t if len(rows) else None
+        # Each threshold's mask is labelled inside its own bounding box: the higher ones
+        # are a few blobs, and labelling costs what the box holds. A component's label
+        # and area do not depend on the box around it.
+        rows_t = np.flatnonzero(mask.any(1)) if mask is not None else rows
+        if not len(rows_t):
             area.append(np.zeros(0, np.int64))
             overlap.append(np.zeros(0, np.int64))
             pairs.append(np.zeros((0, 3), np.int64))
             continue
+        a0, a1 = rows_t[0], rows_t[-1] + 1
+        cols_t = np.flatnonzero(mask[a0:a1].any(0))
+        b0, b1 = cols_t[0], cols_t[-1] + 1
         nc, lab, stats, _ = cv2.connectedComponentsWithStats(
-            (crop >= t).astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+            mask[a0:a1, b0:b1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
         ar = stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
-        c_on_gt = lab[gy, gx]
+        box = (gy >= a0) & (gy < a1) & (gx >= b0) & (gx < b1)
+        c_on_gt = np.zeros(gy.shape, lab.dtype)
+        c_on_gt[box] = lab[gy[box] - a0, gx[box] - b0]
         on = c_on_gt > 0
         ov = np.bincount(c_on_gt[on] - 1, minlength=len(ar))
         if on.any():
