@@ -41,6 +41,9 @@ import os
 # effect.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+# numpy's BLAS on one thread, unless the user chose a count (see the module): before
+# anything here imports numpy.
+from . import _blas  # noqa: F401
 from .course.environment import quick_mode, setup
 from .data import Calibration, Frame, Sequence, load_sequence, load_split
 from .optional import import_open3d

@@ -15,7 +15,7 @@ import smallobs_lite
 ROOT = Path(smallobs_lite.__file__).resolve().parent
 #: The stages in import order: a module may import its own group and the groups above it.
 LAYERS = [
-    {"params", "optional", "files", "geometry", "cpu"},
+    {"_blas", "params", "optional", "files", "geometry", "cpu"},
     {"data"},
     {"lidar"},
     {"maps"},
@@ -174,7 +174,8 @@ def test_the_method_imports_without_the_optional_dependencies():
 
 
 #: Import name -> the pyproject extra that provides it ("" = a core dependency).
-PROVIDED_BY = {"numpy": "", "scipy": "", "cv2": "", "tqdm": "", "pypcd4": "", "torch": "torch",
+PROVIDED_BY = {"numpy": "", "scipy": "", "cv2": "", "tqdm": "", "pypcd4": "", "threadpoolctl": "",
+               "torch": "torch",
                "open3d": "synth", "libusb_package": "synth", "filelock": "synth", "numba": "fast",
                "matplotlib": "course", "plotly": "course", "ipywidgets": "course",
                "IPython": "course", "nbformat": "course", "nbclient": "course"}

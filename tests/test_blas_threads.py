@@ -1,0 +1,60 @@
+"""numpy's BLAS runs on one thread once the package is imported (smallobs_lite/__init__.py),
+unless the user chose a count, and the LiDAR stage computes the same on any count."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+REPORT = ("import json, os, threadpoolctl; print(json.dumps({'env': os.environ.get("
+          "'OPENBLAS_NUM_THREADS'), 'blas': [i['num_threads'] for i in "
+          "threadpoolctl.threadpool_info() if i['user_api'] == 'blas']}))")
+
+
+def _child(code: str, **env) -> dict:
+    e = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    e.update(env)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=e,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("first", ["numpy", "smallobs_lite"])
+def test_blas_is_on_one_thread_whichever_loads_first(first):
+    other = "smallobs_lite" if first == "numpy" else "numpy"
+    got = _child(f"import {first}, {other}; " + REPORT)
+    assert got["env"] == "1" and got["blas"] and set(got["blas"]) == {1}, got
+
+
+def test_a_count_the_user_chose_is_kept():
+    got = _child("import numpy, smallobs_lite; " + REPORT, OPENBLAS_NUM_THREADS="2")
+    assert got["env"] == "2" and set(got["blas"]) == {2}, got
+
+
+def test_the_lidar_stage_is_the_same_on_two_blas_threads():
+    code = """
+import hashlib, json, warnings
+import numpy as np
+import smallobs_lite as sol
+from smallobs_lite.data.paths import sample_sequence
+from smallobs_lite.synth.sensors import full_sweep
+import threadpoolctl
+warnings.simplefilter("ignore")
+seq = sample_sequence("test", 0)
+h = hashlib.sha256()
+for P in [seq.read_points(k) for k in seq.indices[:4]] + [full_sweep()]:
+    r = sol.run_frame(P, calib=seq.calibration)
+    for a in (r.obstacle_mask, r.plane, r.road, r.cmap):
+        h.update(np.ascontiguousarray(a).tobytes())
+print(json.dumps({"hash": h.hexdigest(), "blas": [i["num_threads"] for i in
+                  threadpoolctl.threadpool_info() if i["user_api"] == "blas"]}))
+"""
+    one = _child(code)
+    two = _child(code, OPENBLAS_NUM_THREADS="2")
+    assert set(one["blas"]) == {1} and set(two["blas"]) == {2}
+    assert one["hash"] == two["hash"]
