@@ -1,32 +1,45 @@
-"""numpy's BLAS (OpenBLAS) on one thread, unless the user chose a count: imported first by
-the package (``smallobs_lite/__init__.py``), before anything imports numpy.
+"""numpy's BLAS on one thread, unless the user chose a count: imported first by the
+package (``smallobs_lite/__init__.py``).
 
-The package's products are (N, 3) by (3, 3) and a few hundred planes by (4, N): too small
-to share, and an OpenBLAS worker spins for a while after every call it shares, so a LiDAR
-stage calling BLAS every millisecond kept a second core busy for nothing. Measured on 2
-cores: the course's temporal pipeline took the same 13 ms a frame, with 27 against 13 ms of
-CPU; chapter 05 headless 80 s either way, with 95 against 82 s of CPU. Each output element
-is summed by one thread either way, so the numbers are the same (tests/test_blas_threads.py).
-The variable reaches BLAS libraries loaded later (scipy's) and child processes;
-threadpoolctl sets the ones already loaded (numpy imported before this package).
+The package's BLAS calls are small matrix products ((N, 3) points by (3, 3) rotations, a
+few hundred planes by (4, N) points) made every millisecond; OpenBLAS shares the larger
+ones with a worker thread, which then spins for a while before it sleeps, so the worker
+never slept and kept a second core busy for nothing. Measured on 2 cores: the course's
+temporal pipeline took the same 13 ms a frame, with 27 against 13 ms of CPU; chapter 05
+headless 80 s either way, with 95 against 82 s of CPU. Each element of a matrix product is
+summed by one thread on either count, so the package's numbers are the same
+(tests/test_blas_threads.py); a long 1-D dot product would not be, and the package has
+none.
+
+Your own numpy code in the same process, and the processes it starts (they inherit
+``OPENBLAS_NUM_THREADS``), get one BLAS thread too. Set ``OPENBLAS_NUM_THREADS`` (or
+``OMP_NUM_THREADS``, ``GOTO_NUM_THREADS``, ``MKL_NUM_THREADS``, ``BLIS_NUM_THREADS``)
+before importing the package to keep a count of your own.
 """
 
 import os
-import sys
+
+#: Variables through which a user chooses BLAS threads: any of them set, the package
+#: leaves every count alone.
+USER_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS",
+                  "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
 
 
 def one_thread() -> None:
-    """Set ``OPENBLAS_NUM_THREADS=1`` and limit the BLAS libraries already loaded, unless
-    the variable is set (the user's choice is kept)."""
-    if "OPENBLAS_NUM_THREADS" in os.environ:
+    """Set ``OPENBLAS_NUM_THREADS=1`` (read by BLAS libraries loaded later, scipy's, and by
+    child processes) and limit the BLAS libraries numpy has loaded to one thread with
+    threadpoolctl (whichever vendor: OpenBLAS, MKL, BLIS, FlexiBLAS), unless one of
+    :data:`USER_VARIABLES` is set."""
+    if any(v in os.environ for v in USER_VARIABLES):
         return
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
-    if "numpy" in sys.modules:
-        try:
-            from threadpoolctl import threadpool_limits
-        except ImportError:  # a minimal install: numpy keeps its own count
-            return
-        threadpool_limits(1, user_api="blas")
+    import numpy  # noqa: F401  (loads its BLAS, so that the limit below reaches it)
+
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # a minimal install: a pthreads OpenBLAS still read the variable
+        return
+    threadpool_limits(1, user_api="blas")
 
 
 one_thread()

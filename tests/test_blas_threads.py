@@ -15,8 +15,16 @@ REPORT = ("import json, os, threadpoolctl; print(json.dumps({'env': os.environ.g
           "threadpoolctl.threadpool_info() if i['user_api'] == 'blas']}))")
 
 
+#: OpenBLAS never runs more threads than the process has CPUs.
+TWO_CPUS = pytest.mark.skipif(
+    len(os.sched_getaffinity(0)) < 2 if hasattr(os, "sched_getaffinity") else
+    (os.cpu_count() or 1) < 2, reason="two BLAS threads need two CPUs")
+
+
 def _child(code: str, **env) -> dict:
-    e = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    from smallobs_lite._blas import USER_VARIABLES
+
+    e = {k: v for k, v in os.environ.items() if k not in USER_VARIABLES}
     e.update(env)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=e,
                        timeout=300)
@@ -31,11 +39,22 @@ def test_blas_is_on_one_thread_whichever_loads_first(first):
     assert got["env"] == "1" and got["blas"] and set(got["blas"]) == {1}, got
 
 
-def test_a_count_the_user_chose_is_kept():
-    got = _child("import numpy, smallobs_lite; " + REPORT, OPENBLAS_NUM_THREADS="2")
-    assert got["env"] == "2" and set(got["blas"]) == {2}, got
+@TWO_CPUS
+@pytest.mark.parametrize("variable", ["OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"])
+@pytest.mark.parametrize("first", ["numpy", "smallobs_lite"])
+def test_a_count_the_user_chose_is_kept(variable, first):
+    other = "smallobs_lite" if first == "numpy" else "numpy"
+    got = _child(f"import {first}, {other}; " + REPORT, **{variable: "2"})
+    assert set(got["blas"]) == {2}, got
+    assert got["env"] == ("2" if variable == "OPENBLAS_NUM_THREADS" else None), got
 
 
+def test_scipys_own_blas_is_on_one_thread_too():
+    got = _child("import smallobs_lite, scipy.linalg; " + REPORT)
+    assert len(got["blas"]) >= 1 and set(got["blas"]) == {1}, got
+
+
+@TWO_CPUS
 def test_the_lidar_stage_is_the_same_on_two_blas_threads():
     code = """
 import hashlib, json, warnings
