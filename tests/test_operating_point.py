@@ -85,16 +85,31 @@ def test_sweep_labels_each_threshold_as_the_whole_frame_would():
         p = (rng.random((H, W)) ** rng.uniform(0.3, 6)).astype(np.float32)
         if k % 10 < 2:  # nothing, then everything above every threshold
             p[:] = 0.99 * (k % 10)
-        lab = np.where(rng.random((H, W)) < rng.uniform(0, 0.5), 2, 1).astype(np.uint8)
+        # Obstacle kinds 2-9 (merged into class 2), road and off-road.
+        lab = np.where(rng.random((H, W)) < rng.uniform(0, 0.5), rng.integers(2, 10, (H, W)),
+                       rng.integers(0, 2, (H, W))).astype(np.uint8)
         fs = sweep_frame(p, lab, ts)
-        ref = _sweep_whole_frame(p, lab, ts)
-        assert np.array_equal(fs.sizes, ref[0]), k
+        ref = _sweep_whole_frame(p, np.minimum(lab, 2), ts)
+        assert np.array_equal(fs.sizes, ref[0]) and fs.sizes.dtype == np.int64, k
         for i in range(len(ts)):
             area, ov, pr = fs.area[i], fs.overlap[i], fs.pairs[i]
+            assert area.dtype == ov.dtype == pr.dtype == np.int64 and pr.shape[1:] == (3,)
             assert sorted(area.tolist()) == ref[1 + 3 * i], (k, i)
             assert sorted(ov.tolist()) == ref[2 + 3 * i], (k, i)
             assert sorted((int(a), int(area[c]), int(n)) for a, c, n in pr) == \
                 ref[3 + 3 * i], (k, i)
+        # classes_at keeps the components of at least min_pixels, as a whole-frame
+        # labelling does, and leaves its inputs alone.
+        from scipy.ndimage import label as cc
+
+        road = rng.random((H, W)) < 0.5
+        for t, m in ((0.3, 1), (0.3, 4), (0.6, 2), (0.95, 50)):
+            before = p.copy()
+            got = classes_at(p, road, OperatingPoint(t, m))
+            comp, _ = cc(p >= t, structure=[[0, 1, 0], [1, 1, 1], [0, 1, 0]])
+            area = np.bincount(comp.ravel())
+            want = np.where((comp > 0) & (area[comp] >= m), 2, road.astype(np.uint8))
+            assert np.array_equal(got, want) and np.array_equal(p, before), (k, t, m)
 
 
 def test_sweep_counts_detections_and_false_components():
