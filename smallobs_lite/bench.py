@@ -87,7 +87,6 @@ def bench_lidar(repeats: int = 30) -> dict[str, float]:
     return out
 
 
-
 def _run_frame_medians(points, repeats: int, warmup: int) -> tuple[float, dict[str, float]]:
     """Median seconds of ``run_frame(points)`` (the default path) and, over the same calls,
     of each of its own stage timings; the ``warmup`` calls count in neither."""

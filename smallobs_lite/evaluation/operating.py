@@ -148,19 +148,27 @@ def obstacle_probability(logits: np.ndarray, size: tuple[int, int],
     return up, road
 
 
+def _bounding_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(r0, r1, c0, c1): the rows and columns of a 2-D bool mask's True pixels, as slice
+    bounds; None when it has none. Components are labelled inside it: obstacle masks are
+    sparse, and the labelling of a whole 1280x720 frame costs ten times that of its road
+    band (a component's label order and area do not depend on the box around it)."""
+    rows = np.flatnonzero(mask.any(1))
+    if not len(rows):
+        return None
+    r0, r1 = rows[0], rows[-1] + 1
+    cols = np.flatnonzero(mask[r0:r1].any(0))
+    return r0, r1, cols[0], cols[-1] + 1
+
+
 def classes_at(p_obstacle: np.ndarray, road: np.ndarray, point: OperatingPoint) -> np.ndarray:
     """(H, W) uint8 classes (0 off-road, 1 road, 2 obstacle) at an operating point."""
     import cv2
 
     mask = p_obstacle >= point.threshold
-    rows = np.flatnonzero(mask.any(1)) if point.min_pixels > 1 else ()
-    if len(rows):
-        # 4-connected components, labelled inside the mask's bounding box only: obstacle
-        # masks are sparse, and the labelling of a whole 1280x720 frame costs ten times
-        # that of its road band.
-        r0, r1 = rows[0], rows[-1] + 1
-        cols = np.flatnonzero(mask[r0:r1].any(0))
-        c0, c1 = cols[0], cols[-1] + 1
+    box = _bounding_box(mask) if point.min_pixels > 1 else None
+    if box is not None:  # 4-connected components of at least min_pixels are kept
+        r0, r1, c0, c1 = box
         _, sub, stats, _ = cv2.connectedComponentsWithStats(
             mask[r0:r1, c0:c1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
         keep = np.concatenate([[False], stats[1:, cv2.CC_STAT_AREA] >= point.min_pixels])
@@ -215,30 +223,26 @@ def sweep_frame(p_obstacle: np.ndarray, label: np.ndarray,
         ids, n = obstacle_instances(gt[r0:r1, c0:c1])
         g_inst = ids[gy - r0, gx - c0] - 1
     sizes = np.bincount(g_inst, minlength=n)  # every instance pixel is a gt pixel
-    # Every threshold's mask lies inside the lowest one's: label inside its bounding box.
-    low = p_obstacle >= min(thresholds)
-    rows, cols = np.flatnonzero(low.any(1)), np.flatnonzero(low.any(0))
+    # Every threshold's mask lies inside the lowest one's: its box is cropped once, and
+    # each threshold's mask is labelled inside its own box (the higher ones are a few
+    # blobs, and labelling costs what the box holds).
+    low = _bounding_box(p_obstacle >= min(thresholds))
     area, overlap, pairs = [], [], []
-    if len(rows):
-        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    if low is not None:
+        r0, r1, c0, c1 = low
         crop = p_obstacle[r0:r1, c0:c1]
         inside = (gy >= r0) & (gy < r1) & (gx >= c0) & (gx < c1)
         gy, gx, g_inst = gy[inside] - r0, gx[inside] - c0, g_inst[inside]
     for t in thresholds:
-        mask = crop >= t if len(rows) else None
-        # Each threshold's mask is labelled inside its own bounding box: the higher ones
-        # are a few blobs, and labelling costs what the box holds. A component's label
-        # and area do not depend on the box around it.
-        rows_t = np.flatnonzero(mask.any(1)) if mask is not None else rows
-        if not len(rows_t):
+        mask = crop >= t if low is not None else None
+        box = _bounding_box(mask) if mask is not None else None
+        if box is None:
             area.append(np.zeros(0, np.int64))
             overlap.append(np.zeros(0, np.int64))
             pairs.append(np.zeros((0, 3), np.int64))
             continue
-        a0, a1 = rows_t[0], rows_t[-1] + 1
-        cols_t = np.flatnonzero(mask[a0:a1].any(0))
-        b0, b1 = cols_t[0], cols_t[-1] + 1
-        nc, lab, stats, _ = cv2.connectedComponentsWithStats(
+        a0, a1, b0, b1 = box
+        _, lab, stats, _ = cv2.connectedComponentsWithStats(
             mask[a0:a1, b0:b1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
         ar = stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
         box = (gy >= a0) & (gy < a1) & (gx >= b0) & (gx < b1)
