@@ -16,6 +16,7 @@ from smallobs_lite.ablation import (
     format_tables,
     row_interval,
     run_ablation,
+    seed_std,
 )
 from smallobs_lite.data import load_sequence, load_split
 from smallobs_lite.data.paths import samples_root
@@ -262,6 +263,26 @@ def test_the_committed_record_regenerates_its_tables():
     assert format_tables(record) == (REPO_ROOT / "results" / "ablation.md").read_text()
 
 
+def test_the_tables_spread_is_the_sample_std_over_seeds():
+    """The ± beside a mean is the sample standard deviation over seeds (n - 1), read from
+    the stored per-seed values; a row of one seed shows none (it has no spread)."""
+    from smallobs_lite.data.paths import REPO_ROOT
+
+    assert seed_std([0.1, 0.3]) == pytest.approx(np.sqrt(0.02))
+    assert seed_std([0.1, np.nan, 0.3]) == pytest.approx(np.sqrt(0.02))
+    assert np.isnan(seed_std([0.4])) and np.isnan(seed_std([]))
+    record = json.loads((REPO_ROOT / "results" / "ablation.json").read_text())
+    idr = record["results"]["rgb+cm"]["idr"]
+    sd = np.std(idr["values"], ddof=1)
+    assert len(idr["values"]) == 5 and sd > np.std(idr["values"]) * 1.1
+    assert f"| Image + CM | {idr['mean']:.3f} ± {sd:.3f} |" in format_tables(record)
+    one = record["results"]["cm/ransac"]
+    assert len(one["runs"]) == 1
+    argmax = format_tables(record).split("arg-max (the earlier protocol)")[1]
+    row = next(line for line in argmax.splitlines() if line.startswith("| cm/ransac |"))
+    assert "±" not in row
+
+
 def test_operating_points_are_chosen_without_test_labels(tmp_path):
     """The same run on a copy of the data whose test labels say something else: every
     operating point and every validation score stays the same (only the test scores
@@ -347,7 +368,8 @@ def test_a_table_mixing_seed_counts_reads_every_row_on_the_shared_seeds():
     assert "read on seed 0" in table4 and "over its 5 seeds: IDR " in table4
     # A table whose rows all trained the same seeds keeps its means and spreads.
     table1 = format_tables(record).split("## Table 1")[1].split("## ")[0]
-    assert f"{res['rgb+cm']['idr']['mean']:.3f} ± {res['rgb+cm']['idr']['std']:.3f}" in table1
+    sd = seed_std(res["rgb+cm"]["idr"]["values"])
+    assert f"{res['rgb+cm']['idr']['mean']:.3f} ± {sd:.3f}" in table1
 
 
 def test_every_configured_detector_is_in_the_table_under_its_own_name():

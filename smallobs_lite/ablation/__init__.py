@@ -33,7 +33,14 @@ Protocol, chosen so that no test label builds a test input:
 Explained in ``notebooks/07_evaluation_and_ablations.ipynb``.
 """
 
-from .report import CURVE_LEVELS, SUBSETS, curve_thresholds, format_tables, row_interval
+from .report import (
+    CURVE_LEVELS,
+    SUBSETS,
+    curve_thresholds,
+    format_tables,
+    row_interval,
+    seed_std,
+)
 from .run import (
     BANDS,
     CALIBRATIONS,
@@ -62,6 +69,6 @@ from .settings import (
 __all__ = ["CONFIGS", "TABLES", "PAPER", "AblationSettings", "run_ablation",
            "format_tables", "refine_split_extrinsics", "refine_pooled_extrinsics",
            "CALIBRATIONS", "instance_distance", "config_params", "config_inputs",
-           "instance_meta", "instance_identity", "reference_coverage", "row_interval",
+           "instance_meta", "instance_identity", "reference_coverage", "row_interval", "seed_std",
            "curve_thresholds", "SUBSETS", "CURVE_LEVELS", "BANDS", "unpack_bits", "METRICS",
            "SPLIT_METRICS", "DETECTORS", "build_detector"]

@@ -12,7 +12,8 @@ import numpy as np
 
 from .settings import METRICS, PAPER, TABLES, AblationSettings, unpack_bits
 
-__all__ = ["SUBSETS", "row_interval", "curve_thresholds", "CURVE_LEVELS", "format_tables"]
+__all__ = ["SUBSETS", "row_interval", "curve_thresholds", "CURVE_LEVELS", "format_tables",
+           "seed_std"]
 
 #: The instance subsets of the record's interval tables: name -> (label, selector on an
 #: instance record). "in range" is the headline's.
@@ -114,9 +115,22 @@ def curve_thresholds(record: dict, config: str, level: float) -> list[float] | N
     return out
 
 
+def seed_std(values) -> float:
+    """The sample standard deviation (n - 1 in the denominator) of the finite values, as
+    the spread of a metric over seeds; NaN where fewer than two seeds have a value (one
+    seed has no spread). Records keep the values; what they stored as "std" before this
+    was the population deviation, smaller by sqrt((n - 1) / n)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.std(v, ddof=1)) if len(v) >= 2 else float("nan")
+
+
 def _pm(entry: dict, k: str) -> str:
-    m, sd = entry[k]["mean"], entry[k]["std"]
-    return "–" if not np.isfinite(m) else f"{m:.3f} ± {sd:.3f}"
+    m = entry[k]["mean"]
+    sd = seed_std(entry[k]["values"]) if "values" in entry[k] else entry[k]["std"]
+    if not np.isfinite(m):
+        return "–"
+    return f"{m:.3f}" if not np.isfinite(sd) else f"{m:.3f} ± {sd:.3f}"
 
 
 def _train_settings(s: dict) -> dict:
@@ -293,7 +307,7 @@ def _on_seeds(entry: dict, seeds: set) -> dict:
         v = np.array([r.get(k, np.nan) for r in runs], dtype=float)
         ok = v[np.isfinite(v)]  # as the row's own summary: a run without the metric is left out
         out[k] = {"mean": float(np.mean(ok)) if len(ok) else float("nan"),
-                  "std": float(np.std(ok)) if len(ok) else float("nan"),
+                  "std": seed_std(ok),
                   "values": v.tolist()}
     return out
 
@@ -381,13 +395,14 @@ def _point_tables(record: dict) -> list[str]:
     for c, e in res.items():
         am = [r["argmax"] for r in e["runs"]]
         lines.append(f"| {c} | " + " | ".join(
-            f"{np.mean([a[k] for a in am]):.3f} ± {np.std([a[k] for a in am]):.3f}"
+            _pm({k: {"mean": float(np.mean([a[k] for a in am])),
+                     "values": [a[k] for a in am]}}, k)
             for k in METRICS) + " |")
     return lines + [""]
 
 
 def format_tables(record: dict) -> str:
-    """The markdown tables (mean ± std over seeds, the paper's numbers beside)."""
+    """The markdown tables (mean ± sample std over seeds, the paper's numbers beside)."""
     res = record["results"]
     lines = _header(record)
     point = _at_point(record)
@@ -411,8 +426,9 @@ def _header(record: dict) -> list[str]:
     s = record["settings"]
     t = _train_settings(s)
     return ["# Ablations on the synthetic course data", "",
-            f"Mean ± std over {_seeds_line(s)}; {record['test_frames_scored']} test frames "
-            f"scored at full resolution ({_calibration_line(s)}). Training: "
+            f"Mean ± sample std (n − 1) over {_seeds_line(s)}; "
+            f"{record['test_frames_scored']} test frames scored at full resolution "
+            f"({_calibration_line(s)}). Training: "
             f"{_base_line(s)}{t['iters']} iterations of {t['batch']} crops "
             f"{tuple(t['crop'] or ())} at 1/"
             f"{t['factor']} resolution ({_share(t.get('obstacle_share', 0.5))}, class "
@@ -454,7 +470,8 @@ def _point_section(title: str, rows: list, res: dict) -> list[str]:
 
 
 def _mean_section(title: str, rows: list, res: dict) -> list[str]:
-    """One table of a record without an operating point: mean ± std of each metric."""
+    """One table of a record without an operating point: mean ± sample std of each
+    metric."""
     lines = [f"## {title}", "",
              "| method | IDR | iFDR | PDR | mIoU | paper IDR / iFDR / PDR / mIoU |",
              "|---|---|---|---|---|---|"]

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..data.truth import has_truth
 from ..params import LidarParams, MethodParams, RefineParams, TrainParams
-from .report import format_tables
+from .report import _pm, format_tables, seed_std
 from .settings import CONFIGS, METRICS, SPLIT_METRICS, TABLES, AblationSettings, _bits
 
 __all__ = ["run_ablation", "refine_split_extrinsics", "refine_pooled_extrinsics",
@@ -415,7 +415,7 @@ def _summary(runs: list[dict]) -> dict:
             continue
         v = np.array([r[k] for r in runs], dtype=np.float64)
         out[k] = {"mean": float(np.nanmean(v)) if np.isfinite(v).any() else float("nan"),
-                  "std": float(np.nanstd(v)) if np.isfinite(v).any() else float("nan"),
+                  "std": seed_std(v),
                   "values": v.tolist()}
     return out
 
@@ -575,8 +575,7 @@ class _Runner:
                   "params": config_params(CONFIGS[name], s.method).to_dict(),
                   **_summary(runs)}
         if self.progress:
-            print(f"{name:<14} IDR {result['idr']['mean']:.3f} ± "
-                  f"{result['idr']['std']:.3f}  iFDR {result['ifdr']['mean']:.3f}"
+            print(f"{name:<14} IDR {_pm(result, 'idr')}  iFDR {result['ifdr']['mean']:.3f}"
                   f"  ({t_build:.0f} s inputs, "
                   f"{sum(r['train_seconds'] for r in runs):.0f} s training)", flush=True)
         return result
