@@ -42,4 +42,24 @@ def one_thread() -> None:
     threadpool_limits(1, user_api="blas")
 
 
+
+def blas_threads() -> int | None:
+    """The thread count of the BLAS libraries loaded now (the largest, if several), None
+    without threadpoolctl; reported by ``sol.setup()``."""
+    try:
+        from threadpoolctl import threadpool_info
+    except ImportError:
+        return None
+    counts = [lib["num_threads"] for lib in threadpool_info() if lib.get("user_api") == "blas"]
+    return max(counts) if counts else None
+
+
+def user_chosen() -> bool:
+    """True when the user had set one of :data:`USER_VARIABLES` when the package was
+    imported (it kept their count); the package's own setting does not count."""
+    return _USER_SET
+
+
+#: Read once, before :func:`one_thread` sets ``OPENBLAS_NUM_THREADS`` itself.
+_USER_SET = any(v in os.environ for v in USER_VARIABLES)
 one_thread()

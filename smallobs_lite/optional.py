@@ -15,7 +15,8 @@ import numbers
 import os
 
 __all__ = ["import_open3d", "import_torch", "has_numba", "torch_device", "torch_threads",
-           "check_threads", "TORCH_THREADS", "SEGMENTER_THREADS", "available_cores"]
+           "check_threads", "TORCH_THREADS", "SEGMENTER_THREADS", "available_cores",
+           "blas_threads"]
 
 #: torch's CPU threads of a notebook kernel (``sol.setup()``) and of the small networks:
 #: the Conv-1D baseline and the from-scratch loops of the chapters. A convolution splits
@@ -175,3 +176,14 @@ def has_numba() -> bool:
     except ImportError:
         return False
     return True
+
+
+def blas_threads() -> tuple[int | None, bool]:
+    """numpy's BLAS threads now (None without threadpoolctl) and whether the user chose
+    the count (one of ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``, ... set before the
+    import) rather than the package (one thread: ``smallobs_lite/_blas.py`` says why).
+    Reported by ``sol.setup()``."""
+    from ._blas import blas_threads as count
+    from ._blas import user_chosen
+
+    return count(), user_chosen()

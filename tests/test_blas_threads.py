@@ -54,6 +54,25 @@ def test_scipys_own_blas_is_on_one_thread_too():
     assert len(got["blas"]) >= 1 and set(got["blas"]) == {1}, got
 
 
+SETUP = ("import json, smallobs_lite as sol; r = sol.setup(seed=0, verbose=False); "
+         "print(json.dumps({'threads': r.blas_threads, 'user': r.blas_user, "
+         "'line': str(r).splitlines()[1], 'problems': r.problems}))")
+
+
+def test_setup_reports_the_blas_count_and_who_chose_it():
+    got = _child(SETUP)
+    assert got["threads"] == 1 and got["user"] is False, got
+    assert got["line"].startswith("numpy's BLAS threads 1 (set by the package"), got
+    assert got["problems"] == [], got
+
+
+@TWO_CPUS
+def test_setup_reports_a_count_the_user_chose():
+    got = _child(SETUP, OMP_NUM_THREADS="2")
+    assert got["threads"] == 2 and got["user"] is True, got
+    assert got["line"] == "numpy's BLAS threads 2 (your own, from the environment)", got
+
+
 @TWO_CPUS
 def test_the_lidar_stage_is_the_same_on_two_blas_threads():
     code = """

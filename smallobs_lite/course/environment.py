@@ -17,6 +17,7 @@ import numpy as np
 from ..optional import (
     SEGMENTER_THREADS,
     TORCH_THREADS,
+    blas_threads,
     import_open3d,
     preload_libusb,
     torch_device,
@@ -40,6 +41,7 @@ REQUIRED = {
     "plotly": "5.18",
     "tqdm": "4.66",
     "numba": "0.60",
+    "threadpoolctl": "3.1",
 }
 
 
@@ -91,6 +93,8 @@ class SetupReport:
     seed: int = 0
     libusb: str | None = None
     samples: str | None = None
+    blas_threads: int | None = None
+    blas_user: bool = False
 
     def __repr__(self) -> str:
         state = "ok" if not self.problems else f"{len(self.problems)} problem(s)"
@@ -100,6 +104,10 @@ class SetupReport:
         lines = [f"smallobs_lite environment (seed {self.seed}, torch device {self.device}, "
                  f"torch CPU threads {TORCH_THREADS} in this kernel, {SEGMENTER_THREADS} for the "
                  "segmenter)"]
+        if self.blas_threads is not None:
+            why = ("your own, from the environment" if self.blas_user else
+                   "set by the package; OPENBLAS_NUM_THREADS before the import keeps yours")
+            lines.append(f"numpy's BLAS threads {self.blas_threads} ({why})")
         for name, ver in self.versions.items():
             lines.append(f"  {name:<24} {ver or 'MISSING'}")
         if self.samples:
@@ -185,8 +193,10 @@ def setup(seed: int = 0, verbose: bool = True, strict: bool = True) -> SetupRepo
         torch.manual_seed(seed)
         torch.set_num_threads(TORCH_THREADS)
         device = torch_device()
+    blas, blas_user = blas_threads()
     report = SetupReport(versions=vers, problems=problems, device=device, seed=seed,
-                         libusb=libusb, samples=samples)
+                         libusb=libusb, samples=samples, blas_threads=blas,
+                         blas_user=blas_user)
     if verbose:
         print(report)
     if problems and strict:
