@@ -27,8 +27,8 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.i
 #: every core (TrainParams.threads). Spinning torch threads beside another job once made 06
 #: run for more than 12 min; with idle threads sleeping (OMP_WAIT_POLICY, set by the
 #: package) a training step on two threads beside such a job takes 1.1x one thread's. On
-#: 64x128 crops 06 takes 93 s idle and 166 s in a fresh-clone CI run, so it has the default
-#: limit (it had 600 s while it took 182 s idle and up to 340 s in CI).
+#: 64x128 crops 06 takes 86 s idle and 125-127 s in a fresh-clone CI run (2026-12-24), so
+#: it has the default limit (it had 600 s while it took 182 s idle and up to 340 s in CI).
 LIMIT_S = {"default": 300}
 #: A code cell that draws: it shows a figure, calls a plotting helper of the package or
 #: draws an image (a widget cell shows a widget instead, and is not one).
@@ -39,8 +39,8 @@ FIGURE_MIMES = {"image/png", "application/vnd.plotly.v1+json",
 DRAWS = re.compile(r"plt\.show\(\)|plotting\.\w+\(|\.imshow\(|plt\.subplots\(")
 #: Per cell [s]: what nbclient waits before it calls a cell hung. Chapter 06's training
 #: cell (53 s idle) may take its notebook's whole limit: beside other tests (pytest -n 2,
-#: as `bash setup.sh test` runs them on 2 cores) the chapter ran 1.8x its idle time (166 s
-#: against 93 s, fresh-clone CI); other cells have the default. A wait for the kernel is sliced
+#: as `bash setup.sh test` runs them on 2 cores) the chapter ran 1.5x its idle time (125 s
+#: against 86 s, fresh-clone CI); other cells have the default. A wait for the kernel is sliced
 #: (tests/notebook_client.py), so a missed wake-up does not cost a whole cell timeout.
 CELL_TIMEOUT_S = 300
 
