@@ -46,12 +46,13 @@ __all__ = ["OperatingPoint", "FALSE_PER_FRAME", "MIN_PRECISION", "THRESHOLDS", "
 #: validation frame. The paper's networks report iFDR 0.18-0.28 at IDR 0.39-0.60; with
 #: about 9 obstacle instances a frame, as in the course's test split, that is 1-2 false
 #: components a frame. Read on the validation split with the seed-0 networks of the
-#: earlier record (budget 2): at 2 a frame the three Table 1 networks kept validation
-#: iFDR 0.35-0.40, and on test they landed at 0.404-0.407, above the 0.4 at which two of
-#: five kept blobs are false; at 1.5 their validation iFDR is 0.33-0.35 for validation
-#: IDR 0.28-0.35; at 1 they are in the tail of their curves (IDR about 0.22, iFDR
-#: 0.37-0.38: the few blobs left are not the cleaner ones). The curves (:func:`froc`)
-#: give every other budget.
+#: record made at budget 2 (results/ablation.json as committed in 237e5a0, made at
+#: 4d67596; the course's record has been remade since): at 2 a frame the three Table 1
+#: networks kept validation iFDR 0.35-0.40, and on test they landed at 0.404-0.407,
+#: above the 0.4 at which two of five kept blobs are false; at 1.5 their validation iFDR
+#: is 0.33-0.35 for validation IDR 0.28-0.35; at 1 they are in the tail of their curves
+#: (IDR about 0.22, iFDR 0.37-0.38: the few blobs left are not the cleaner ones). The
+#: curves (:func:`froc`) give every other budget.
 FALSE_PER_FRAME = TrainParams.budget
 #: Share of a predicted component's pixels that must lie on ground-truth obstacles for it
 #: to be a detection: at most 50 times the obstacle it covers. The paper credits any
