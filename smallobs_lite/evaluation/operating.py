@@ -162,6 +162,19 @@ def _bounding_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     return r0, r1, cols[0], cols[-1] + 1
 
 
+def _components(mask: np.ndarray):
+    """4-connected components of a boolean (h, w) mask, labelled in raster order (the
+    first pixel of component k comes before that of k + 1 in row-major order): what
+    :func:`sweep_frame`'s ids and instance pairs rely on. OpenCV promises that order for
+    its SAUF algorithm only, so it is named instead of the default (Spaghetti for
+    4-connectivity, which gave the same labels on OpenCV 5.1; SAUF is as fast here).
+    Returns OpenCV's (n, labels int32, stats, centroids)."""
+    import cv2
+
+    return cv2.connectedComponentsWithStatsWithAlgorithm(
+        mask.astype(np.uint8), 4, cv2.CV_32S, cv2.CCL_SAUF)
+
+
 def classes_at(p_obstacle: np.ndarray, road: np.ndarray, point: OperatingPoint) -> np.ndarray:
     """(H, W) uint8 classes (0 off-road, 1 road, 2 obstacle) at an operating point."""
     import cv2
@@ -170,8 +183,7 @@ def classes_at(p_obstacle: np.ndarray, road: np.ndarray, point: OperatingPoint) 
     box = _bounding_box(mask) if point.min_pixels > 1 else None
     if box is not None:  # 4-connected components of at least min_pixels are kept
         r0, r1, c0, c1 = box
-        _, sub, stats, _ = cv2.connectedComponentsWithStats(
-            mask[r0:r1, c0:c1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+        _, sub, stats, _ = _components(mask[r0:r1, c0:c1])
         keep = np.concatenate([[False], stats[1:, cv2.CC_STAT_AREA] >= point.min_pixels])
         mask[r0:r1, c0:c1] = keep[sub]
     out = road.astype(np.uint8)
@@ -243,8 +255,7 @@ def sweep_frame(p_obstacle: np.ndarray, label: np.ndarray,
             pairs.append(np.zeros((0, 3), np.int64))
             continue
         a0, a1, b0, b1 = box
-        _, lab, stats, _ = cv2.connectedComponentsWithStats(
-            mask[a0:a1, b0:b1].astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+        _, lab, stats, _ = _components(mask[a0:a1, b0:b1])
         ar = stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
         box = (gy >= a0) & (gy < a1) & (gx >= b0) & (gx < b1)
         c_on_gt = np.zeros(gy.shape, lab.dtype)
