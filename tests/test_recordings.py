@@ -232,6 +232,52 @@ def test_the_ground_plane_refit_is_the_least_squares_plane_of_its_points():
         assert plane[3] == pytest.approx(1.7 * plane[2], abs=0.01)
 
 
+BLOCKED_RESIDUALS = """
+import json, numpy as np
+from smallobs_lite.lidar.road import _score_blocks
+rng = np.random.default_rng(7)
+bad, spans_ok = 0, True
+for H in list(range(1, 70)) + [97, 129, 200, 353]:
+    M = int(rng.integers(3, 4100))
+    planes, hom = rng.normal(size=(H, 4)), np.vstack([rng.normal(size=(3, M)) * 20, np.ones(M)])
+    spans = _score_blocks(H, M)
+    edges = [a for a, _ in spans] + [spans[-1][1]]
+    sizes = [b - a for a, b in spans]
+    spans_ok &= edges[0] == 0 and edges[-1] == H and all(
+        b == c for (_, b), (c, _) in zip(spans, spans[1:]))
+    spans_ok &= all(k % 32 == 0 for k in sizes[:-1]) and (sizes[-1] > 1 or H == 1)
+    bad += not np.array_equal(planes @ hom, np.vstack([planes[a:b] @ hom for a, b in spans]))
+print(json.dumps({"differ": bad, "spans_ok": bool(spans_ok)}))
+"""
+
+
+@pytest.mark.parametrize("narrowed", [False, True], ids=["default", "narrowed dispatch"])
+def test_the_residual_blocks_give_the_one_products_residuals(narrowed):
+    """fit_plane_ransac scores its hypotheses' residuals in row blocks (no fresh 3 MB
+    array on a process's first frames): the blocks tile the rows, and their products are
+    bit for bit the one product of all rows, on the default and the plainest BLAS
+    kernels. A one-row block (a matrix-vector product) or blocks of 20 rows differ."""
+    r = subprocess.run([sys.executable, "-c", BLOCKED_RESIDUALS], capture_output=True,
+                       text=True, timeout=300, env=narrowed_dispatch_env() if narrowed else None)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == {"differ": 0, "spans_ok": True}
+
+
+def test_the_plane_is_the_same_scored_in_one_block_or_many(monkeypatch):
+    from smallobs_lite.lidar import road
+
+    seq = sample_sequence("test", 0)
+    for k in seq.indices[:4]:
+        xyz, near = road.plane_candidates(seq.read_points(k), sol.LidarParams())
+        blocked = fit_plane_ransac(xyz[near], 0.08, 200)
+        with monkeypatch.context() as m:
+            m.setattr(road, "_SCORE_BLOCK_BYTES", 1 << 40)
+            assert len(road._score_blocks(200, 2048)) == 1
+            whole = fit_plane_ransac(xyz[near], 0.08, 200)
+        assert np.array_equal(blocked[0], whole[0]) and np.array_equal(blocked[1], whole[1])
+    assert len(road._score_blocks(200, 2048)) > 1
+
+
 def test_hypotheses_are_counted_alike_with_and_without_bit_counting(monkeypatch):
     """The inlier counts by popcount (numpy 2's bitwise_count) are count_nonzero's, and the
     fallback for older numpy gives the same plane."""

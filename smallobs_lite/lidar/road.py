@@ -71,6 +71,24 @@ def _curb_bounds(rs: RingScan, height: np.ndarray | None, max_span: float,
 #: Points scored per RANSAC hypothesis (an evenly strided subsample of the candidates): the
 #: best of 200 planes is found on 2,048 points as reliably as on all, at a tenth the cost.
 RANSAC_SUBSAMPLE = 2048
+#: About the bytes of residuals scored at a time (:func:`fit_plane_ransac`).
+_SCORE_BLOCK_BYTES = 256 * 1024
+
+
+def _score_blocks(hypotheses: int, points: int) -> list[tuple[int, int]]:
+    """Row spans [a, b) of the RANSAC residual product, scored one after another.
+
+    Every span holds a multiple of 32 rows, or the remainder, which is never a single
+    row: a one-row product is a matrix-vector product to BLAS, summed in another order,
+    and 32 rows is a whole number of every OpenBLAS double kernel's row blocks. The
+    residuals are then bit for bit those of the one product of all rows (checked on
+    random shapes with OpenBLAS' Haswell, Sandy Bridge and Prescott kernels; see
+    tests/test_road_methods.py)."""
+    rows = max(32, _SCORE_BLOCK_BYTES // (8 * max(points, 1)) // 32 * 32)
+    edges = list(range(0, hypotheses, rows)) + [hypotheses]
+    if len(edges) > 2 and edges[-1] - edges[-2] == 1:
+        del edges[-2]
+    return list(zip(edges[:-1], edges[1:], strict=True))
 
 
 def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: int = 0,
@@ -119,14 +137,23 @@ def fit_plane_ransac(xyz: np.ndarray, distance: float, iterations: int, seed: in
         raise ValueError("xyz: no plane hypothesis (points collinear, or every plane steeper "
                          f"than max_tilt_deg={max_tilt_deg})")
     sub = xyz[:: max(1, m // RANSAC_SUBSAMPLE)]
-    # Residuals of every hypothesis (rows) at every subsample point (columns) in one
-    # product, in homogeneous coordinates (x, y, z, 1) . (n, d), taken in place: each pass
-    # over this (hypotheses x subsample) array costs more than its arithmetic.
+    # Residuals of the hypotheses (rows) at every subsample point (columns) by products,
+    # in homogeneous coordinates (x, y, z, 1) . (n, d), taken in place: each pass over a
+    # (hypotheses x subsample) array costs more than its arithmetic. In blocks of rows
+    # (_score_blocks): the whole array (3.3 MB for 200 x 2,048) was fresh memory on a
+    # process's first two frames, and its page faults were most of their plane time; a
+    # block's few hundred KB is reused from the allocator's heap.
     hom = np.empty((4, len(sub)))
     hom[:3] = sub.T
     hom[3] = 1.0
-    resid = np.column_stack([n, d]) @ hom
-    score = _count_per_row(np.abs(resid, out=resid) < distance)
+    planes = np.column_stack([n, d])
+    score = np.empty(len(planes), np.int64)
+    spans = _score_blocks(len(planes), len(sub))
+    block = np.empty((max(b - a for a, b in spans), len(sub)))
+    for a, b in spans:
+        resid = block[:b - a]
+        np.matmul(planes[a:b], hom, out=resid)
+        score[a:b] = _count_per_row(np.abs(resid, out=resid) < distance)
     best = int(np.argmax(score))
     inl = np.abs(xyz @ n[best] + d[best]) < distance
     if inl.sum() >= 3:
