@@ -13,53 +13,65 @@ none.
 
 Your own numpy code in the same process, and the processes it starts (they inherit
 ``OPENBLAS_NUM_THREADS``), get one BLAS thread too. Set ``OPENBLAS_NUM_THREADS`` (or
-``OMP_NUM_THREADS``, ``GOTO_NUM_THREADS``, ``MKL_NUM_THREADS``, ``BLIS_NUM_THREADS``)
-before importing the package to keep a count of your own.
+``OMP_NUM_THREADS``; ``MKL_NUM_THREADS`` where numpy is built on MKL, ``BLIS_NUM_THREADS``
+on BLIS) before importing the package to keep a count of your own.
 """
 
 import os
 
-#: Variables through which a user chooses BLAS threads: any of them set, the package
-#: leaves every count alone.
+#: The variables each BLAS library reads for its thread count, by threadpoolctl's
+#: ``internal_api`` name (a library not listed here: ``OMP_NUM_THREADS``).
+READS = {"openblas": ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS"),
+         "mkl": ("MKL_NUM_THREADS", "OMP_NUM_THREADS"),
+         "blis": ("BLIS_NUM_THREADS", "OMP_NUM_THREADS")}
+#: Every variable through which a user chooses BLAS threads.
 USER_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS",
                   "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
 
 
+def chosen(internal_api: str, environ=None) -> bool:
+    """True when the user set a variable that this BLAS library reads (its count is
+    theirs, and the package leaves it alone); an ``MKL_NUM_THREADS`` does not make an
+    OpenBLAS count the user's."""
+    env = os.environ if environ is None else environ
+    return any(v in env for v in READS.get(internal_api, ("OMP_NUM_THREADS",)))
+
+
 def one_thread() -> None:
-    """Set ``OPENBLAS_NUM_THREADS=1`` (read by BLAS libraries loaded later, scipy's, and by
-    child processes) and limit the BLAS libraries numpy has loaded to one thread with
-    threadpoolctl (whichever vendor: OpenBLAS, MKL, BLIS, FlexiBLAS), unless one of
-    :data:`USER_VARIABLES` is set."""
-    if any(v in os.environ for v in USER_VARIABLES):
-        return
-    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    """Set ``OPENBLAS_NUM_THREADS=1`` (read by OpenBLAS libraries loaded later, scipy's,
+    and by child processes) and limit each BLAS library numpy has loaded to one thread
+    with threadpoolctl (whichever vendor: OpenBLAS, MKL, BLIS, FlexiBLAS), except where
+    the user set a variable that the library reads (:data:`READS`)."""
+    if not chosen("openblas", _USER_ENV):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
     import numpy  # noqa: F401  (loads its BLAS, so that the limit below reaches it)
 
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import threadpool_info, threadpool_limits
     except ImportError:  # a minimal install: a pthreads OpenBLAS still read the variable
         return
-    threadpool_limits(1, user_api="blas")
+    limits = {lib["prefix"]: 1 for lib in threadpool_info()
+              if lib.get("user_api") == "blas" and not chosen(lib["internal_api"], _USER_ENV)}
+    if limits:
+        threadpool_limits(limits)
 
 
-
-def blas_threads() -> int | None:
-    """The thread count of the BLAS libraries loaded now (the largest, if several), None
-    without threadpoolctl; reported by ``sol.setup()``."""
+def blas_threads() -> tuple[int | None, bool]:
+    """The thread count of the BLAS libraries loaded now (the largest, if several; None
+    without threadpoolctl) and whether it is the user's: every loaded library reads a
+    variable the user had set at import (the package's own ``OPENBLAS_NUM_THREADS`` does
+    not count). Reported by ``sol.setup()``."""
     try:
         from threadpoolctl import threadpool_info
     except ImportError:
-        return None
-    counts = [lib["num_threads"] for lib in threadpool_info() if lib.get("user_api") == "blas"]
-    return max(counts) if counts else None
+        return None, False
+    libs = [lib for lib in threadpool_info() if lib.get("user_api") == "blas"]
+    if not libs:
+        return None, False
+    return (max(lib["num_threads"] for lib in libs),
+            all(chosen(lib["internal_api"], _USER_ENV) for lib in libs))
 
 
-def user_chosen() -> bool:
-    """True when the user had set one of :data:`USER_VARIABLES` when the package was
-    imported (it kept their count); the package's own setting does not count."""
-    return _USER_SET
-
-
-#: Read once, before :func:`one_thread` sets ``OPENBLAS_NUM_THREADS`` itself.
-_USER_SET = any(v in os.environ for v in USER_VARIABLES)
+#: The user's variables, read once, before :func:`one_thread` sets its own.
+_USER_ENV = {v: os.environ[v] for v in USER_VARIABLES if v in os.environ}
 one_thread()

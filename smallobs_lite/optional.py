@@ -180,10 +180,10 @@ def has_numba() -> bool:
 
 def blas_threads() -> tuple[int | None, bool]:
     """numpy's BLAS threads now (None without threadpoolctl) and whether the user chose
-    the count (one of ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``, ... set before the
-    import) rather than the package (one thread: ``smallobs_lite/_blas.py`` says why).
+    the count (a variable the loaded BLAS reads, ``OPENBLAS_NUM_THREADS``,
+    ``OMP_NUM_THREADS``, ..., set before the import) rather than the package (one thread:
+    ``smallobs_lite/_blas.py`` says why).
     Reported by ``sol.setup()``."""
-    from ._blas import blas_threads as count
-    from ._blas import user_chosen
+    from ._blas import blas_threads as counted
 
-    return count(), user_chosen()
+    return counted()

@@ -66,6 +66,20 @@ def test_setup_reports_the_blas_count_and_who_chose_it():
     assert got["problems"] == [], got
 
 
+def test_a_variable_numpys_blas_does_not_read_leaves_the_package_count():
+    """MKL_NUM_THREADS does not reach an OpenBLAS: the package still limits it to one
+    thread, and the report does not call the count the user's."""
+    from smallobs_lite._blas import chosen
+
+    assert not chosen("openblas", {"MKL_NUM_THREADS": "4", "BLIS_NUM_THREADS": "4"})
+    assert chosen("openblas", {"OMP_NUM_THREADS": "4"}) and chosen("mkl", {"MKL_NUM_THREADS": "4"})
+    if "openblas" not in _child("import numpy, threadpoolctl, json; print(json.dumps("
+                                "[i['internal_api'] for i in threadpoolctl.threadpool_info()]))"):
+        pytest.skip("numpy here is not built on OpenBLAS")
+    got = _child(SETUP, MKL_NUM_THREADS="2", BLIS_NUM_THREADS="2")
+    assert got["threads"] == 1 and got["user"] is False, got
+
+
 @TWO_CPUS
 def test_setup_reports_a_count_the_user_chose():
     got = _child(SETUP, OMP_NUM_THREADS="2")
