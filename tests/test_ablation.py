@@ -281,6 +281,16 @@ def test_the_tables_spread_is_the_sample_std_over_seeds():
     argmax = format_tables(record).split("arg-max (the earlier protocol)")[1]
     row = next(line for line in argmax.splitlines() if line.startswith("| cm/ransac |"))
     assert "±" not in row
+    assert "Mean ± sample std (n − 1) over 5 seeds" in format_tables(record)
+    # A record made before the per-seed values were stored prints what it stored, and
+    # says which std that is.
+    for e in record["results"].values():
+        for v in e.values():
+            if isinstance(v, dict):
+                v.pop("values", None)
+    legacy = format_tables(record)
+    assert "Mean ± std (as recorded: population, n)" in legacy
+    assert f"| Image + CM | {idr['mean']:.3f} ± {idr['std']:.3f} |" in legacy
 
 
 def test_operating_points_are_chosen_without_test_labels(tmp_path):

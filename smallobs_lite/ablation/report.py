@@ -421,12 +421,20 @@ def format_tables(record: dict) -> str:
     return "\n".join(lines)
 
 
+def _spread_line(record: dict) -> str:
+    """What the ± is: the sample std, computed from the per-seed values; a record made
+    before they were stored prints the std it stored (the population one)."""
+    legacy = any(isinstance(v, dict) and "std" in v and "values" not in v
+                 for e in record["results"].values() for v in e.values())
+    return "std (as recorded: population, n)" if legacy else "sample std (n − 1)"
+
+
 def _header(record: dict) -> list[str]:
     """The title and what made the run: seeds, test frames, training, command, commit."""
     s = record["settings"]
     t = _train_settings(s)
     return ["# Ablations on the synthetic course data", "",
-            f"Mean ± sample std (n − 1) over {_seeds_line(s)}; "
+            f"Mean ± {_spread_line(record)} over {_seeds_line(s)}; "
             f"{record['test_frames_scored']} test frames scored at full resolution "
             f"({_calibration_line(s)}). Training: "
             f"{_base_line(s)}{t['iters']} iterations of {t['batch']} crops "

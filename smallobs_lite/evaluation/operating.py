@@ -48,11 +48,11 @@ __all__ = ["OperatingPoint", "FALSE_PER_FRAME", "MIN_PRECISION", "THRESHOLDS", "
 #: components a frame. Read on the validation split with the seed-0 networks of the
 #: record made at budget 2 (results/ablation.json as committed in 237e5a0, made at
 #: 4d67596; the course's record has been remade since): at 2 a frame the three Table 1
-#: networks kept validation iFDR 0.35-0.40, and on test they landed at 0.404-0.407,
-#: above the 0.4 at which two of five kept blobs are false; at 1.5 their validation iFDR
-#: is 0.33-0.35 for validation IDR 0.28-0.35; at 1 they are in the tail of their curves
-#: (IDR about 0.22, iFDR 0.37-0.38: the few blobs left are not the cleaner ones). The
-#: curves (:func:`froc`) give every other budget.
+#: networks kept validation iFDR 0.35-0.40, and on test their five seeds' means landed at
+#: 0.404-0.407, above the 0.4 at which two of five kept blobs are false; at 1.5 their
+#: validation iFDR is 0.33-0.35 for validation IDR 0.28-0.35; at 1 they are in the tail
+#: of their curves (IDR about 0.22, iFDR 0.37-0.38: the few blobs left are not the
+#: cleaner ones). The curves (:func:`froc`) give every other budget.
 FALSE_PER_FRAME = TrainParams.budget
 #: Share of a predicted component's pixels that must lie on ground-truth obstacles for it
 #: to be a detection: at most 50 times the obstacle it covers. The paper credits any
@@ -164,9 +164,11 @@ def _bounding_box(mask: np.ndarray) -> tuple[int, int, int, int] | None:
 
 def _components(mask: np.ndarray):
     """4-connected components of a boolean (h, w) mask, labelled in raster order (the
-    first pixel of component k comes before that of k + 1 in row-major order): what
-    :func:`sweep_frame`'s ids and instance pairs rely on. OpenCV promises that order for
-    its SAUF algorithm only, so it is named instead of the default (Spaghetti for
+    first pixel of component k comes before that of k + 1 in row-major order). The
+    metrics do not depend on the order, but :func:`sweep_frame`'s arrays (component
+    areas, overlaps and pairs, in label order) are then the same box by box as from one
+    whole-frame labelling, which the tests compare. OpenCV promises that order for its
+    SAUF algorithm only, so it is named instead of the default (Spaghetti for
     4-connectivity, which gave the same labels on OpenCV 5.1; SAUF is as fast here).
     Returns OpenCV's (n, labels int32, stats, centroids)."""
     import cv2

@@ -71,19 +71,21 @@ def _curb_bounds(rs: RingScan, height: np.ndarray | None, max_span: float,
 #: Points scored per RANSAC hypothesis (an evenly strided subsample of the candidates): the
 #: best of 200 planes is found on 2,048 points as reliably as on all, at a tenth the cost.
 RANSAC_SUBSAMPLE = 2048
-#: About the bytes of residuals scored at a time (:func:`fit_plane_ransac`).
+#: Bytes of residuals scored at a time (:func:`fit_plane_ransac`), where 32 rows fit in
+#: them; a block holds at least 32 rows (512 KB for the usual 2,048 subsample points).
 _SCORE_BLOCK_BYTES = 256 * 1024
 
 
 def _score_blocks(hypotheses: int, points: int) -> list[tuple[int, int]]:
     """Row spans [a, b) of the RANSAC residual product, scored one after another.
 
-    Every span holds a multiple of 32 rows, or the remainder, which is never a single
-    row: a one-row product is a matrix-vector product to BLAS, summed in another order,
-    and 32 rows is a whole number of every OpenBLAS double kernel's row blocks. The
-    residuals are then bit for bit those of the one product of all rows (checked on
-    random shapes with OpenBLAS' Haswell, Sandy Bridge and Prescott kernels; see
-    tests/test_road_methods.py)."""
+    Every span holds a multiple of 32 rows, or the remainder, which is a single row only
+    when there is one hypothesis in all: a one-row product is a matrix-vector product to
+    BLAS, summed in another order, and 32 rows is a whole number of the row blocks of
+    every OpenBLAS double kernel tried. The residuals are then bit for bit those of the
+    one product of all rows (checked on random shapes with OpenBLAS' Haswell, Sandy
+    Bridge, Nehalem, Prescott and other kernels on an AVX2 machine; AVX-512 kernels not
+    tried; see tests/test_recordings.py)."""
     rows = max(32, _SCORE_BLOCK_BYTES // (8 * max(points, 1)) // 32 * 32)
     edges = list(range(0, hypotheses, rows)) + [hypotheses]
     if len(edges) > 2 and edges[-1] - edges[-2] == 1:
