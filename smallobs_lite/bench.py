@@ -415,8 +415,11 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
 def _report_synth(frames: int, repeats: int, cores: int) -> None:
     """Run and print ``bench synth``."""
     r = bench_synth(frames, repeats)
+    from .synth.shade_kernel import available
+
+    engine = "numba" if available() else "torch"
     print(f"synth, full 1280x720 frame + VLP-16 scan + labels, {cores} cores, median of "
-          f"{frames * repeats} frames:")
+          f"{frames * repeats} frames (shading engine {engine}):")
     for k in ("raycast", "shading"):
         print(f"  {k:<8} {r[k] * 1e3:7.1f} ms")
     print(f"  writing  {r['writing'] * 1e3:7.1f} ms  (on a second thread, beside the next "

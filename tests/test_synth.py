@@ -387,3 +387,58 @@ def test_a_killed_runs_temporary_folder_is_removed_and_a_live_ones_is_kept(tmp_p
     generate(tmp_path / "out", preset="tiny", frames=1, progress=False, overwrite=True)
     assert not dead.exists()
     assert live.exists()
+
+
+def _views():
+    """Camera poses over two worlds: curbs and shadows, and neither."""
+    from smallobs_lite.synth.world import build_world
+
+    T = np.eye(4)
+    T[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]  # optical frame in the vehicle's
+    for seed, curbs, shadows in ((0, True, True), (1, False, False)):
+        world = build_world(np.random.default_rng(seed), length=90.0, curbs=curbs,
+                            curvy=True, ego_s_range=(8.0, 30.0), ego_lateral=1.6,
+                            shadows=shadows)
+        for s in (10.0, 24.0):
+            (xy,), (hd,) = world.route.at([s], 1.6)
+            c, sn = np.cos(hd), np.sin(hd)
+            Tw = np.eye(4)
+            Tw[:3, :3] = [[c, -sn, 0], [sn, c, 0], [0, 0, 1]]
+            Tw[:3, 3] = [xy[0], xy[1], 1.7]
+            yield world, Tw @ T
+
+
+@pytest.mark.skipif(not importlib.util.find_spec("numba"),
+                    reason="numba is not installed: only the torch engine runs")
+def test_the_compiled_shading_gives_the_torch_engines_bytes(monkeypatch):
+    """The camera's two shading engines (sensors._shade_torch, the reference and the
+    fallback without numba, and the compiled passes of synth.shade_kernel) give the same
+    gain before gamma, image, labels, instance ids and depth, bit for bit: on full frames
+    with and without shadows, and on small odd-sized images whose pixel counts split
+    unevenly between the threads."""
+    from smallobs_lite.synth import sensors
+
+    K = np.array([[700.0, 0, 640], [0, 700.0, 360], [0, 0, 1]])
+    sizes = [(1280, 720, K), (97, 61, K * [[0.08], [0.08], [1]]),
+             (1, 1, np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1]]))]
+    n = 0
+    for world, pose in _views():
+        for w, h, k in sizes:
+            out, gain = {}, {}
+            for engine in ("torch", "numba"):
+                monkeypatch.setattr(sensors, "_ENGINE", engine)
+                monkeypatch.setattr(sensors, "_PROBE", {})
+                out[engine] = sensors.render_camera(world, pose, k, w, h)
+                gain[engine] = sensors._PROBE["gain"]
+            # The float the pixels are made of, before gamma: bit for bit, not only
+            # where it moves an 8-bit value.
+            assert gain["torch"].dtype == gain["numba"].dtype == np.float32
+            assert np.array_equal(gain["torch"].view(np.uint32), gain["numba"].view(np.uint32))
+            for f in ("image", "label", "instance", "depth"):
+                a, b = getattr(out["torch"], f), getattr(out["numba"], f)
+                assert a.dtype == b.dtype and a.shape == b.shape, (f, a.dtype, b.dtype)
+                assert np.array_equal(a, b), (f, w, h, int((a != b).sum()))
+            n += 1
+    assert n == 12
+    img = out["numba"].image
+    assert img.shape == (1, 1, 3)

@@ -18,6 +18,10 @@ the ray directions are rotated by products that are exact in float64, so what a 
 (labels, instances, LiDAR returns and ranges) does not depend on the CPU's math kernels;
 only the shading's last float bits do (a grey level on a few pixels of a frame).
 
+The shading has two engines with the same bytes: element-wise torch kernels
+(``_shade_torch``, the one to read) and, where numba imports, three compiled passes over
+the pixels (:mod:`smallobs_lite.synth.shade_kernel`), the default for speed.
+
 Explained in ``notebooks/01_tour_of_the_data.ipynb``.
 """
 
@@ -284,16 +288,40 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
                                 nthreads=NTHREADS)
     del rays
     t_hit = hit["t_hit"].numpy()
+    t1 = time.perf_counter()
+    exposure = world.exposure if exposure is None else exposure
+    from .shade_kernel import available
+
+    shade = _shade_compiled if _ENGINE == "numba" and available() else _shade_torch
+    out = shade(world, K, width, height, float(exposure), t, D, t_hit, hit)
+    if timings is not None:
+        timings["raycast"] = timings.get("raycast", 0.0) + (t1 - t0)
+        timings["shading"] = timings.get("shading", 0.0) + (time.perf_counter() - t1)
+    return out
+
+
+#: The shading engine: "numba" (compiled passes, :mod:`.shade_kernel`, where numba
+#: imports) or "torch" (element-wise torch kernels: the reference, and the fallback).
+#: Both give the same bytes (tests/test_synth.py).
+_ENGINE = "numba"
+#: Tests set a dict here to receive the engines' gain before gamma ((N,) float32), which
+#: both must compute bit for bit alike (tests/test_synth.py).
+_PROBE: dict | None = None
+
+
+def _shade_torch(world, K, width, height, exposure, t, D, t_hit, hit) -> CameraImage:
+    """The shading of :func:`render_camera` in torch element-wise kernels (both cores),
+    from the caster's hits ``hit`` (t_hit ``t_hit``) of the rays ``D`` ((3, N) float32
+    world directions) from ``t`` (the float32 camera origin)."""
+    import cv2
+    import torch
+
     found = np.isfinite(t_hit)
     gid = hit["geometry_ids"].numpy().astype(np.int64)
     gid[~found] = world.table["miss"]
     # The normals as one contiguous row per axis, as the directions: the shading's
     # element-wise kernels run several times faster on contiguous rows than on columns.
     n_t = torch.from_numpy(np.ascontiguousarray(hit["primitive_normals"].numpy().T))
-    del hit
-    t1 = time.perf_counter()
-
-    # Shading runs in torch: its element-wise kernels use both cores, numpy's only one.
     tab = world.table
     gid_t = torch.from_numpy(gid)
     th = torch.from_numpy(t_hit)
@@ -336,21 +364,108 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
                             pz, sun, height, width)
     gain = (1.0 + per_px[3] * tex) * (world.ambient + world.direct * diffuse)
     # Sky (the table's "miss" row holds its colour): brighter towards the zenith.
-    exposure = world.exposure if exposure is None else exposure
-    gain = torch.where(found_t, gain, 0.9 + 0.1 * torch.clamp(dz, 0, 1)) * float(exposure)
+    gain = torch.where(found_t, gain, 0.9 + 0.1 * torch.clamp(dz, 0, 1)) * exposure
     # sRGB(c * g) = sRGB(c) * g^(1/2.2): gamma is applied to the few geometry colours and
     # to the one gain per pixel instead of to three channels per pixel.
-    g = torch.pow(torch.clamp(gain, min=0), 1 / 2.2)
+    gain = torch.clamp(gain, min=0)
+    if _PROBE is not None:
+        _PROBE["gain"] = gain.numpy().copy()
+    g = torch.pow(gain, 1 / 2.2)
     planes = [torch.clamp(per_px[c] * g, 0, 255).to(torch.uint8).numpy() for c in range(3)]
     img = cv2.merge(planes).reshape(height, width, 3)  # interleaved: faster than a copy
     label = label_t.numpy().reshape(height, width)
     inst = inst_t.numpy().astype(np.uint16).reshape(height, width)
     img = cv2.GaussianBlur(img, (3, 3), 0.6)  # lens softness; also anti-aliases edges
     depth = torch.where(found_t, th, float("inf")).numpy().reshape(height, width)
-    if timings is not None:
-        timings["raycast"] = timings.get("raycast", 0.0) + (t1 - t0)
-        timings["shading"] = timings.get("shading", 0.0) + (time.perf_counter() - t1)
     return CameraImage(image=img, label=label, instance=inst, depth=depth)
+
+
+def _shade_compiled(world, K, width, height, exposure, t, D, t_hit, hit) -> CameraImage:
+    """:func:`_shade_torch`'s shading in three compiled passes over the pixels
+    (:mod:`.shade_kernel`), each split between the cores; the exponential, the power and
+    the lookups between them are the same torch and OpenCV calls on the same arrays."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import cv2
+    import torch
+
+    from .shade_kernel import kernels
+
+    surface, gain_pass, colour_pass = kernels()
+    N = height * width
+    tab = world.table
+    colour = _srgb255(tab["rgb"])
+    colour[tab["miss"]] = _srgb255(np.array([0.55, 0.70, 0.92], np.float32))
+    rgb_of = np.ascontiguousarray(colour.T, np.float32)
+    shadows = world.shadow is not None
+    fine, coarse = world.noise
+    f32 = np.float32
+    sun = world.sun.astype(np.float32)
+    so = world.shadow_origin
+    c = np.array([t[0], t[1], t[2], 17.3, 11.1, 1.0 / (K[0, 0] * 0.04), 25, 2.0,
+                  f32(1.0) / f32(fine.shape[0]), fine.shape[0],
+                  f32(1.0) / f32(coarse.shape[0]), coarse.shape[0],
+                  sun[0], sun[1], sun[2], max(sun[2], f32(0.0)),
+                  world.curb_height + 0.03, so[0], so[1], 1.0 / world.shadow_cell], f32)
+    # The arrays torch's exp and pow read are torch's (64-byte aligned, as in the torch
+    # engine), in case a vector library peels unaligned heads in scalar code.
+    negsq_t, gain_t = torch.empty(N), torch.empty(N)
+    gid = np.empty(N, np.int64)
+    flags = np.empty(N, np.uint8)
+    obstacle_hit = np.empty(N, np.bool_)
+    fu, fv, cu, cv, diffuse, texamp = (np.empty(N, f32) for _ in range(6))
+    su, sv = (np.empty(N if shadows else 1, f32) for _ in range(2))
+    label = np.empty(N, np.uint8)
+    inst = np.empty(N, np.uint16)
+    depth = np.empty(N, f32)
+    Dn = D.numpy()
+    normals = hit["primitive_normals"].numpy()
+    gid_raw = hit["geometry_ids"].numpy()
+    cuts = np.linspace(0, N, NTHREADS + 1).astype(np.int64)
+    spans = list(zip(cuts[:-1].tolist(), cuts[1:].tolist(), strict=True))
+
+    with ThreadPoolExecutor(max_workers=NTHREADS) as pool:
+        def each(fn, *args):
+            for f in [pool.submit(fn, s, e, *args) for s, e in spans]:
+                f.result()
+
+        each(surface, t_hit, Dn, normals, gid_raw, int(tab["miss"]), tab["label"],
+             tab["tex_kind"] == TEX_GROUND, tab["instance"].astype(np.int32),
+             tab["texture"].astype(f32), c, shadows, gid, flags, obstacle_hit,
+             negsq_t.numpy(), fu, fv, cu, cv, su, sv, diffuse, texamp, label, inst, depth)
+        w_fine = torch.exp(negsq_t).numpy()
+        hw = (height, width)
+        fine_v = cv2.remap(fine, fu.reshape(hw), fv.reshape(hw), cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_WRAP).reshape(-1)
+        coarse_v = cv2.remap(coarse, cu.reshape(hw), cv.reshape(hw), cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_WRAP).reshape(-1)
+        lit = _sample_grid(world.shadow, su.reshape(hw), sv.reshape(hw)).reshape(-1) \
+            if shadows else su
+        if shadows:
+            # One shadow ray per obstacle pixel, as _shadowed casts them.
+            sel = np.flatnonzero(obstacle_hit)
+            if len(sel):
+                ts = t_hit[sel]
+                origin = np.stack([ts * Dn[k, sel] + t[k] for k in range(3)], 1) + sun
+                srays = np.concatenate([origin, np.broadcast_to(sun, origin.shape)], 1)
+                occ = world.scene.test_occlusions(o3d_tensor(srays), nthreads=NTHREADS)
+                diffuse[sel] = diffuse[sel] * (~occ.numpy()).astype(f32)
+        k = np.array([0.6, 0.4, world.ambient, world.direct, 0.9, 0.1, exposure], f32)
+        each(gain_pass, flags, w_fine, fine_v, coarse_v, lit, diffuse, texamp, Dn[2], k,
+             gain_t.numpy())
+        if _PROBE is not None:
+            _PROBE["gain"] = gain_t.numpy().copy()
+        g = torch.pow(gain_t, 1 / 2.2).numpy()
+        img = np.empty((N, 3), np.uint8)
+        each(colour_pass, gid, rgb_of, g, img)
+    img = cv2.GaussianBlur(img.reshape(height, width, 3), (3, 3), 0.6)
+    return CameraImage(image=img, label=label.reshape(hw), instance=inst.reshape(hw),
+                       depth=depth.reshape(hw))
+
+
+def o3d_tensor(a: np.ndarray):
+    """An Open3D tensor of a contiguous float32 copy of ``a``."""
+    return _o3d().core.Tensor.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
 
 
 def _srgb255(rgb: np.ndarray) -> np.ndarray:
