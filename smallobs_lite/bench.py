@@ -415,9 +415,9 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
 def _report_synth(frames: int, repeats: int, cores: int) -> None:
     """Run and print ``bench synth``."""
     r = bench_synth(frames, repeats)
-    from .synth.shade_kernel import available
+    from .synth.sensors import shading_engine
 
-    engine = "numba" if available() else "torch"
+    engine = shading_engine()
     print(f"synth, full 1280x720 frame + VLP-16 scan + labels, {cores} cores, median of "
           f"{frames * repeats} frames (shading engine {engine}):")
     for k in ("raycast", "shading"):

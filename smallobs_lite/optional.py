@@ -2,7 +2,8 @@
 
 The core (readers, LiDAR stage, maps) needs numpy, scipy and OpenCV only. Open3D (the
 synthetic world's ray casting), torch (extrinsics refinement, the segmenter, the Conv-1D
-baseline) and numba (the compiled breakpoint engine) are extras: see ``pyproject.toml``.
+baseline) and numba (the compiled breakpoint engine and camera shading) are extras: see
+``pyproject.toml``.
 """
 
 from __future__ import annotations
@@ -170,7 +171,7 @@ def import_torch():
 
 @functools.lru_cache(maxsize=1)
 def has_numba() -> bool:
-    """True when numba imports (the compiled breakpoint engine)."""
+    """True when numba imports (the compiled breakpoint engine and camera shading)."""
     try:
         import numba  # noqa: F401
     except ImportError:

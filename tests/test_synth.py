@@ -442,3 +442,14 @@ def test_the_compiled_shading_gives_the_torch_engines_bytes(monkeypatch):
     assert n == 12
     img = out["numba"].image
     assert img.shape == (1, 1, 3)
+    # Exposures other than the world's, a negative one included (its gain is clamped).
+    for exposure in (-0.5, 0.0, 2.5):
+        for engine in ("torch", "numba"):
+            monkeypatch.setattr(sensors, "_ENGINE", engine)
+            monkeypatch.setattr(sensors, "_PROBE", {})
+            out[engine] = sensors.render_camera(world, pose, sizes[1][2], 97, 61,
+                                                exposure=exposure)
+            gain[engine] = sensors._PROBE["gain"]
+        assert np.array_equal(gain["torch"].view(np.uint32), gain["numba"].view(np.uint32))
+        assert np.array_equal(out["torch"].image, out["numba"].image), exposure
+    assert sensors.shading_engine() == "numba"

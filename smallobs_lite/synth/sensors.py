@@ -220,9 +220,12 @@ def render_camera(world: World, T_world_cam: np.ndarray, K: np.ndarray, width: i
     """
     from ..optional import torch_threads
 
-    # The shading's element-wise kernels give the same image on any thread count; they
-    # use every core of this process even where ``sol.setup()`` fixed torch to one thread
-    # for the networks (a chapter that makes the course data in its kernel).
+    # The shading uses every core of this process even where ``sol.setup()`` fixed torch
+    # to one thread for the networks (a chapter that makes the course data in its
+    # kernel). The same count gives the same image; another count can move a grey level
+    # on a pixel or so of a frame: torch's power rounds the last bit of a few values
+    # otherwise on the scalar tail of each thread's share than on its vector path
+    # (within the bound the cross-CPU rule allows images, synth.compare).
     with torch_threads(NTHREADS):
         return _render_camera(world, T_world_cam, K, width, height, exposure, timings)
 
@@ -290,9 +293,7 @@ def _render_camera(world, T_world_cam, K, width, height, exposure, timings) -> C
     t_hit = hit["t_hit"].numpy()
     t1 = time.perf_counter()
     exposure = world.exposure if exposure is None else exposure
-    from .shade_kernel import available
-
-    shade = _shade_compiled if _ENGINE == "numba" and available() else _shade_torch
+    shade = _shade_compiled if shading_engine() == "numba" else _shade_torch
     out = shade(world, K, width, height, float(exposure), t, D, t_hit, hit)
     if timings is not None:
         timings["raycast"] = timings.get("raycast", 0.0) + (t1 - t0)
@@ -309,10 +310,22 @@ _ENGINE = "numba"
 _PROBE: dict | None = None
 
 
+def shading_engine() -> str:
+    """The engine :func:`render_camera` shades with: "numba" (the compiled passes of
+    :mod:`smallobs_lite.synth.shade_kernel`, where numba imports) or "torch".
+
+    Explained in ``notebooks/01_tour_of_the_data.ipynb``.
+    """
+    from .shade_kernel import available
+
+    return "numba" if _ENGINE == "numba" and available() else "torch"
+
+
 def _shade_torch(world, K, width, height, exposure, t, D, t_hit, hit) -> CameraImage:
-    """The shading of :func:`render_camera` in torch element-wise kernels (both cores),
-    from the caster's hits ``hit`` (t_hit ``t_hit``) of the rays ``D`` ((3, N) float32
-    world directions) from ``t`` (the float32 camera origin)."""
+    """The shading of :func:`render_camera` in torch element-wise kernels (every core).
+
+    ``t`` is the float32 camera origin, ``D`` the (3, N) float32 world ray directions,
+    ``hit`` the ray caster's result for them and ``t_hit`` its (N,) hit distances."""
     import cv2
     import torch
 
@@ -407,9 +420,9 @@ def _shade_compiled(world, K, width, height, exposure, t, D, t_hit, hit) -> Came
                   f32(1.0) / f32(coarse.shape[0]), coarse.shape[0],
                   sun[0], sun[1], sun[2], max(sun[2], f32(0.0)),
                   world.curb_height + 0.03, so[0], so[1], 1.0 / world.shadow_cell], f32)
-    # The arrays torch's exp and pow read are torch's (64-byte aligned, as in the torch
-    # engine), in case a vector library peels unaligned heads in scalar code.
-    negsq_t, gain_t = torch.empty(N), torch.empty(N)
+    # The arrays torch's exp and pow read are float32 torch tensors, aligned as in the
+    # torch engine: a precaution (an unaligned exp gave the same values when tried).
+    negsq_t, gain_t = torch.empty(N, dtype=torch.float32), torch.empty(N, dtype=torch.float32)
     gid = np.empty(N, np.int64)
     flags = np.empty(N, np.uint8)
     obstacle_hit = np.empty(N, np.bool_)
@@ -448,7 +461,7 @@ def _shade_compiled(world, K, width, height, exposure, t, D, t_hit, hit) -> Came
                 ts = t_hit[sel]
                 origin = np.stack([ts * Dn[k, sel] + t[k] for k in range(3)], 1) + sun
                 srays = np.concatenate([origin, np.broadcast_to(sun, origin.shape)], 1)
-                occ = world.scene.test_occlusions(o3d_tensor(srays), nthreads=NTHREADS)
+                occ = world.scene.test_occlusions(_o3d_tensor(srays), nthreads=NTHREADS)
                 diffuse[sel] = diffuse[sel] * (~occ.numpy()).astype(f32)
         k = np.array([0.6, 0.4, world.ambient, world.direct, 0.9, 0.1, exposure], f32)
         each(gain_pass, flags, w_fine, fine_v, coarse_v, lit, diffuse, texamp, Dn[2], k,
@@ -463,7 +476,7 @@ def _shade_compiled(world, K, width, height, exposure, t, D, t_hit, hit) -> Came
                        depth=depth.reshape(hw))
 
 
-def o3d_tensor(a: np.ndarray):
+def _o3d_tensor(a: np.ndarray):
     """An Open3D tensor of a contiguous float32 copy of ``a``."""
     return _o3d().core.Tensor.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
 

@@ -7,7 +7,8 @@ instead of some fifty: the torch code reads and writes a full-frame array at eve
 and on 2 cores those passes, not the arithmetic, were most of the shading's time. The
 exponential, the power and the texture and shadow lookups between the passes stay torch's
 and OpenCV's, on the same arrays, so both engines give the same bytes; the test suite
-checks it. No fast-math: numba then neither reorders nor fuses (no FMA) float operations.
+checks it. No fast-math: numba then neither reorders nor fuses (no FMA) float operations
+(checked in the LLVM IR and the machine code: scalar instructions, not vectorised).
 
 Why a compiled engine: for speed only (the synthetic generator's frame rate). Read
 ``sensors._shade_torch`` to learn the shading.
