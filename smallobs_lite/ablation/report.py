@@ -323,9 +323,7 @@ def _point_rows(res: dict, rows: list, seeds: set | None = None) -> list[str]:
         if sigma is not None and "σ" in lab:
             lab = re.sub(r"σ [0-9.]+", f"σ {sigma:g}", lab)
         entry = res[c] if seeds is None else _on_seeds(res[c], seeds)
-        one = len(entry["idr"].get("values", [])) == 1
-        cells = [(f"{entry[k]['mean']:.3f}" if one and np.isfinite(entry[k]["mean"])
-                  else _pm(entry, k)) for k in _POINT_METRICS]
+        cells = [_pm(entry, k) for k in _POINT_METRICS]  # one seed: no spread, no ±
         out.append(f"| {lab} | " + " | ".join(cells) + f" | {paper} |")
     return out
 
