@@ -25,15 +25,15 @@ READS = {"openblas": ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREA
          "mkl": ("MKL_NUM_THREADS", "OMP_NUM_THREADS"),
          "blis": ("BLIS_NUM_THREADS", "OMP_NUM_THREADS")}
 #: Every variable through which a user chooses BLAS threads.
-USER_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS",
-                  "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
+USER_VARIABLES = tuple(dict.fromkeys(v for names in READS.values() for v in names))
 
 
 def chosen(internal_api: str, environ=None) -> bool:
     """True when the user set a variable that this BLAS library reads (its count is
     theirs, and the package leaves it alone); an ``MKL_NUM_THREADS`` does not make an
-    OpenBLAS count the user's."""
-    env = os.environ if environ is None else environ
+    OpenBLAS count the user's. ``environ``: the variables to look in (default: the
+    user's, as they were when the package was imported)."""
+    env = _USER_ENV if environ is None else environ
     return any(v in env for v in READS.get(internal_api, ("OMP_NUM_THREADS",)))
 
 
@@ -42,7 +42,7 @@ def one_thread() -> None:
     and by child processes) and limit each BLAS library numpy has loaded to one thread
     with threadpoolctl (whichever vendor: OpenBLAS, MKL, BLIS, FlexiBLAS), except where
     the user set a variable that the library reads (:data:`READS`)."""
-    if not chosen("openblas", _USER_ENV):
+    if not chosen("openblas"):
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
     import numpy  # noqa: F401  (loads its BLAS, so that the limit below reaches it)
 
@@ -51,7 +51,7 @@ def one_thread() -> None:
     except ImportError:  # a minimal install: a pthreads OpenBLAS still read the variable
         return
     limits = {lib["prefix"]: 1 for lib in threadpool_info()
-              if lib.get("user_api") == "blas" and not chosen(lib["internal_api"], _USER_ENV)}
+              if lib.get("user_api") == "blas" and not chosen(lib["internal_api"])}
     if limits:
         threadpool_limits(limits)
 
@@ -69,7 +69,7 @@ def blas_threads() -> tuple[int | None, bool]:
     if not libs:
         return None, False
     return (max(lib["num_threads"] for lib in libs),
-            all(chosen(lib["internal_api"], _USER_ENV) for lib in libs))
+            all(chosen(lib["internal_api"]) for lib in libs))
 
 
 #: The user's variables, read once, before :func:`one_thread` sets its own.
