@@ -234,7 +234,6 @@ def _shadowed(world, diffuse, ground_hits, obstacle_hits, px, py, pz, sun, heigh
               width: int):
     """The Lambert term with the sequence's shadows: on the ground, from its
     sun-visibility map; on obstacles, by one shadow ray per pixel."""
-    o3d = _o3d()
     import torch
 
     on_ground = ground_hits & (pz < world.curb_height + 0.03)
@@ -251,8 +250,7 @@ def _shadowed(world, diffuse, ground_hits, obstacle_hits, px, py, pz, sun, heigh
     if len(sel):
         origin = torch.stack([px[sel], py[sel], pz[sel]], 1) + 1.0 * sun
         srays = torch.cat([origin, sun.expand_as(origin)], 1).numpy()
-        occ = world.scene.test_occlusions(o3d.core.Tensor.from_numpy(
-            np.ascontiguousarray(srays, dtype=np.float32)), nthreads=NTHREADS).numpy()
+        occ = world.scene.test_occlusions(_o3d_tensor(srays), nthreads=NTHREADS).numpy()
         diffuse[sel] = diffuse[sel] * torch.from_numpy((~occ).astype(np.float32))
     return diffuse
 
@@ -316,9 +314,9 @@ def shading_engine() -> str:
 
     Explained in ``notebooks/01_tour_of_the_data.ipynb``.
     """
-    from .shade_kernel import available
+    from ..optional import has_numba
 
-    return "numba" if _ENGINE == "numba" and available() else "torch"
+    return "numba" if _ENGINE == "numba" and has_numba() else "torch"
 
 
 def _shade_torch(world, K, width, height, exposure, t, D, t_hit, hit) -> CameraImage:
@@ -344,9 +342,8 @@ def _shade_torch(world, K, width, height, exposure, t, D, t_hit, hit) -> CameraI
     px, py, pz = t_safe * dx + float(t[0]), t_safe * dy + float(t[1]), t_safe * dz + float(t[2])
     # The per-geometry attributes gathered for every pixel, each from its own small row
     # (colour and texture as float32, the rest in their own types).
-    colour = _srgb255(tab["rgb"])
-    colour[tab["miss"]] = _srgb255(np.array([0.55, 0.70, 0.92], np.float32))
-    rows = np.ascontiguousarray(np.column_stack([colour, tab["texture"]]).T, np.float32)
+    rows = np.ascontiguousarray(np.column_stack([_colours(tab), tab["texture"]]).T,
+                                np.float32)
     per_px = [torch.index_select(row, 0, gid_t) for row in torch.from_numpy(rows)]
     label_t = torch.index_select(torch.from_numpy(tab["label"]), 0, gid_t)
     ground = torch.index_select(torch.from_numpy(tab["tex_kind"] == TEX_GROUND), 0, gid_t)
@@ -407,9 +404,7 @@ def _shade_compiled(world, K, width, height, exposure, t, D, t_hit, hit) -> Came
     surface, gain_pass, colour_pass = kernels()
     N = height * width
     tab = world.table
-    colour = _srgb255(tab["rgb"])
-    colour[tab["miss"]] = _srgb255(np.array([0.55, 0.70, 0.92], np.float32))
-    rgb_of = np.ascontiguousarray(colour.T, np.float32)
+    rgb_of = np.ascontiguousarray(_colours(tab).T, np.float32)
     shadows = world.shadow is not None
     fine, coarse = world.noise
     f32 = np.float32
@@ -479,6 +474,14 @@ def _shade_compiled(world, K, width, height, exposure, t, D, t_hit, hit) -> Came
 def _o3d_tensor(a: np.ndarray):
     """An Open3D tensor of a contiguous float32 copy of ``a``."""
     return _o3d().core.Tensor.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
+
+
+def _colours(tab: dict) -> np.ndarray:
+    """(G, 3) float32 sRGB colours [0, 255] of the scene table's geometries; the "miss"
+    row is the sky's."""
+    colour = _srgb255(tab["rgb"])
+    colour[tab["miss"]] = _srgb255(np.array([0.55, 0.70, 0.92], np.float32))
+    return colour
 
 
 def _srgb255(rgb: np.ndarray) -> np.ndarray:

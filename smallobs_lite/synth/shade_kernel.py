@@ -20,16 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..optional import has_numba
-
-__all__ = ["available", "kernels"]
+__all__ = ["kernels"]
 
 _KERNELS = None
-
-
-def available() -> bool:
-    """True when numba imports (the kernels compile on first use, then are cached)."""
-    return has_numba()
 
 
 def _build():
@@ -149,7 +142,9 @@ def _build():
 
 
 def kernels():
-    """The three compiled passes (surface, gain, colour), built on first use."""
+    """The three compiled passes (surface, gain, colour), built on first use (numba
+    compiles them once, about 2 s, then loads them from its cache). Needs numba:
+    ``sensors.shading_engine()`` says whether it is used."""
     global _KERNELS
     if _KERNELS is None:
         _KERNELS = _build()
