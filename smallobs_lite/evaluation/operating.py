@@ -259,9 +259,9 @@ def sweep_frame(p_obstacle: np.ndarray, label: np.ndarray,
         a0, a1, b0, b1 = box
         _, lab, stats, _ = _components(mask[a0:a1, b0:b1])
         ar = stats[1:, cv2.CC_STAT_AREA].astype(np.int64)
-        box = (gy >= a0) & (gy < a1) & (gx >= b0) & (gx < b1)
+        in_box = (gy >= a0) & (gy < a1) & (gx >= b0) & (gx < b1)
         c_on_gt = np.zeros(gy.shape, lab.dtype)
-        c_on_gt[box] = lab[gy[box] - a0, gx[box] - b0]
+        c_on_gt[in_box] = lab[gy[in_box] - a0, gx[in_box] - b0]
         on = c_on_gt > 0
         ov = np.bincount(c_on_gt[on] - 1, minlength=len(ar))
         if on.any():
