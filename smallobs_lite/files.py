@@ -116,6 +116,27 @@ def read_label(path) -> np.ndarray:
     return lab
 
 
+def png_params(colour: bool) -> list[int]:
+    """OpenCV's ``imencode`` parameters for a fast PNG of a rendered or label image.
+
+    Level 1 with run-length strategy: as small as level 3 on rendered and label images,
+    and fastest (measured: 26 ms vs 37 ms for a 1280x720 frame). PNG is lossless: the
+    pixels read back are the same whatever the parameters.
+    """
+    cv2 = _cv2()
+    params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
+              cv2.IMWRITE_PNG_STRATEGY_RLE]
+    if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV 4.11+; libpng tries all five else
+        # One row filter instead of libpng choosing among all five per row: "sub" on
+        # colour (24 vs 34 ms for a rendered 1280x720 frame, 4 % larger; 6.7 vs 12.9 ms
+        # and 7 % larger for chapter 02's 792x460 slider figure), none on labels and
+        # instance ids, whose flat runs the RLE already takes (1.5 vs 7 ms and 3.5 vs
+        # 17 ms).
+        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB if colour
+                   else cv2.IMWRITE_PNG_FILTER_NONE]
+    return params
+
+
 def encode_image(img: np.ndarray, ext: str = ".png", quality: int = 92) -> bytes:
     """Encode (H, W) uint8/uint16 or (H, W, 3) RGB uint8 as PNG or JPEG (deterministic)."""
     cv2 = _cv2()
@@ -126,17 +147,7 @@ def encode_image(img: np.ndarray, ext: str = ".png", quality: int = 92) -> bytes
     if arr.ndim == 3:
         arr = cv2.cvtColor(arr, cv2.COLOR_RGB2BGR)
     if ext == ".png":
-        # Level 1 with run-length strategy: as small as level 3 on rendered and label
-        # images, and fastest (measured: 26 ms vs 37 ms for a 1280x720 frame).
-        params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
-                  cv2.IMWRITE_PNG_STRATEGY_RLE]
-        if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV 4.11+; libpng tries all five else
-            # One row filter instead of libpng choosing among all five per row: "sub" on
-            # colour (24 vs 34 ms for a rendered 1280x720 frame, 4 % larger), none on
-            # labels and instance ids, whose flat runs the RLE already takes (1.5 vs 7 ms
-            # and 3.5 vs 17 ms). PNG is lossless: the pixels read back are the same.
-            params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB if arr.ndim == 3
-                       else cv2.IMWRITE_PNG_FILTER_NONE]
+        params = png_params(colour=arr.ndim == 3)
     elif ext in (".jpg", ".jpeg"):
         params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
     else:

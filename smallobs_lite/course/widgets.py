@@ -35,12 +35,15 @@ def _figure_png(fig) -> bytes:
 
 
 def _canvas_png(canvas) -> bytes:
-    """Encode what an Agg canvas holds now as PNG (OpenCV, light compression)."""
+    """Encode what an Agg canvas holds now as PNG (OpenCV, light compression, one row
+    filter: :func:`smallobs_lite.files.png_params`)."""
     import cv2
+
+    from ..files import png_params
 
     rgba = np.asarray(canvas.buffer_rgba())
     ok, buf = cv2.imencode(".png", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
-                           [cv2.IMWRITE_PNG_COMPRESSION, 1])
+                           png_params(colour=True))
     if not ok:  # pragma: no cover - OpenCV always encodes an RGB array
         raise RuntimeError("PNG encoding of the figure failed")
     return buf.tobytes()
