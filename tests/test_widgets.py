@@ -151,18 +151,32 @@ def test_an_update_draws_what_a_whole_redraw_draws_and_the_map_is_zoomed():
     def decode(png):
         return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
 
+    from matplotlib.text import Text
+
     ex = _explorer()
     ex.update()
-    for change in ({"d_th": 0.25}, {"sigma": 9.0}, {"ring": 2}, {"max_span_deg": 3.0},
-                   {"theta_deg": 0.25}, {"extrinsics": "coarse"}):
+    fig = ex.figure()
+    drawn = []  # the titles drawn anew; the others' pixels were put back (_draw_text)
+    draw_artist = fig.draw_artist
+    fig.draw_artist = lambda a: (drawn.append(a) if isinstance(a, Text) else None,
+                                 draw_artist(a))
+    reused = []
+    # d_th and sigma go back to earlier values, so that titles drawn before are put back
+    # again over each other background (the ring's new axis limits draw the whole figure)
+    for change in ({"d_th": 0.25}, {"d_th": 0.3}, {"d_th": 0.25}, {"sigma": 9.0},
+                   {"sigma": 5.0}, {"ring": 2}, {"d_th": 0.3}, {"max_span_deg": 3.0},
+                   {"theta_deg": 0.25}, {"extrinsics": "coarse"}, {"d_th": 0.25}):
+        drawn.clear()
         got = decode(ex.update(**change))
-        fig = ex.figure()
+        reused += [a for a in ex._dynamic() if isinstance(a, Text) and a not in drawn]
         for a in ex._dynamic():
             a.set_animated(False)
         whole = decode(_figure_png(fig))
         for a in ex._dynamic():
             a.set_animated(True)
         assert np.array_equal(got, whole), change
+    # the map's title (sigma, zoom) was put back on every d_th move after the first
+    assert reused.count(ex._ax_c.title) >= 4, reused
     x0, y0, x1, y1 = ex.map_zoom
     ys, xs = np.nonzero(ex.frame.label >= 2)
     assert x0 <= xs.min() and xs.max() <= x1 and y0 <= ys.min() and ys.max() <= y1

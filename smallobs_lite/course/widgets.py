@@ -34,6 +34,10 @@ def _figure_png(fig) -> bytes:
     return _canvas_png(fig.canvas)
 
 
+#: Pixels around a title's text box that its glyphs' antialiased edges may reach.
+_TEXT_PAD_PX = 3
+
+
 def _canvas_png(canvas) -> bytes:
     """Encode what an Agg canvas holds now as PNG (OpenCV, light compression, one row
     filter: :func:`smallobs_lite.files.png_params`)."""
@@ -73,11 +77,16 @@ class _FigureWidget:
         self._image = None
         self._background = None
         self._background_key = None
+        self._texts: dict = {}  # a title's pixels over the background, by its string
         self.widget = None
         self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
 
     def _dynamic(self) -> list | None:
-        """The artists a slider can change, in drawing order (None: redraw everything)."""
+        """The artists a slider can change, in drawing order (None: redraw everything).
+
+        A Text among them must lie where no other of them draws (a title): its pixels
+        are put back from an earlier update that drew the same string (``_draw_text``).
+        """
         return None
 
     def _static_key(self):
@@ -103,11 +112,46 @@ class _FigureWidget:
             canvas.draw()
             self._background = canvas.copy_from_bbox(fig.bbox)
             self._background_key = key
+            self._texts = {}
         else:
             canvas.restore_region(self._background)
+        from matplotlib.text import Text
+
         for a in dyn:
-            fig.draw_artist(a)
+            if isinstance(a, Text):
+                self._draw_text(fig, canvas, a)
+            else:
+                fig.draw_artist(a)
         return _canvas_png(canvas)
+
+    def _draw_text(self, fig, canvas, text) -> None:
+        """Draw a title over the saved background, or put back its pixels from an update
+        that drew the same string in the same place and colour.
+
+        Matplotlib 3.11 renders text glyph by glyph in Python (about 0.1 ms a glyph on
+        the project's 2-core test machine): chapter 02's three titles, some 200 glyphs,
+        were over half of an update's time, though a slider changes one or two of them.
+        A title lies outside its axes, where no other changing artist draws, so its box
+        (padded for the glyphs' antialiased edges) over the background is all it takes;
+        tests/test_widgets.py compares every update with a whole redraw, pixel for pixel.
+        """
+        from matplotlib.transforms import Bbox
+
+        box = text.get_window_extent(canvas.get_renderer())
+        key = (id(text), text.get_text(), str(text.get_color()), text.get_visible(),
+               tuple(np.round(box.bounds, 3)))
+        saved = self._texts.get(key)
+        if saved is not None:
+            canvas.restore_region(saved)
+            return
+        fig.draw_artist(text)
+        pad = _TEXT_PAD_PX
+        region = Bbox.intersection(Bbox([[box.x0 - pad, box.y0 - pad],
+                                         [box.x1 + pad, box.y1 + pad]]), fig.bbox)
+        if region is not None and text.get_visible():
+            if len(self._texts) > 64:  # a long session of slider moves
+                self._texts.clear()
+            self._texts[key] = canvas.copy_from_bbox(region)
 
     def update(self, **params) -> bytes:
         """Recompute, update the artists in place and redraw; returns the PNG bytes.
