@@ -140,47 +140,75 @@ def test_map_overlay_zooms_onto_the_map_and_the_obstacles():
     plt.close(fig)
 
 
-def test_an_update_draws_what_a_whole_redraw_draws_and_the_map_is_zoomed():
-    """Only the changed artists are drawn on an update (over a saved copy of the rest);
-    the image must be the whole figure's, pixel for pixel, after every kind of slider,
-    the ring (new axis limits) included. The map panel is zoomed onto the true obstacles."""
+def _updates_against_whole_redraws(ex, changes):
+    """Apply each slider change with ``ex.update`` and assert the image is the whole
+    figure's, pixel for pixel; return the titles put back instead of drawn, per update
+    (``_draw_text``)."""
     import cv2
+    from matplotlib.text import Text
 
     from smallobs_lite.course.widgets import _figure_png
 
     def decode(png):
         return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
 
-    from matplotlib.text import Text
-
-    ex = _explorer()
-    ex.update()
     fig = ex.figure()
-    drawn = []  # the titles drawn anew; the others' pixels were put back (_draw_text)
+    drawn = []
     draw_artist = fig.draw_artist
     fig.draw_artist = lambda a: (drawn.append(a) if isinstance(a, Text) else None,
                                  draw_artist(a))
     reused = []
-    # d_th and sigma go back to earlier values, so that titles drawn before are put back
-    # again over each other background (the ring's new axis limits draw the whole figure)
-    for change in ({"d_th": 0.25}, {"d_th": 0.3}, {"d_th": 0.25}, {"sigma": 9.0},
-                   {"sigma": 5.0}, {"ring": 2}, {"d_th": 0.3}, {"max_span_deg": 3.0},
-                   {"theta_deg": 0.25}, {"extrinsics": "coarse"}, {"d_th": 0.25}):
-        drawn.clear()
-        got = decode(ex.update(**change))
-        reused += [a for a in ex._dynamic() if isinstance(a, Text) and a not in drawn]
-        for a in ex._dynamic():
-            a.set_animated(False)
-        whole = decode(_figure_png(fig))
-        for a in ex._dynamic():
-            a.set_animated(True)
-        assert np.array_equal(got, whole), change
-    # the map's title (sigma, zoom) was put back on every d_th move after the first
-    assert reused.count(ex._ax_c.title) >= 4, reused
+    try:
+        for change in changes:
+            drawn.clear()
+            if "dpi" in change:
+                fig.set_dpi(change["dpi"])
+                got = decode(ex.update())
+            else:
+                got = decode(ex.update(**change))
+            reused.append([a for a in ex._dynamic() if isinstance(a, Text) and a not in drawn])
+            for a in ex._dynamic():
+                a.set_animated(False)
+            whole = decode(_figure_png(fig))
+            for a in ex._dynamic():
+                a.set_animated(True)
+            assert np.array_equal(got, whole), change
+    finally:
+        del fig.draw_artist
+    return reused
+
+
+def test_an_update_draws_what_a_whole_redraw_draws_and_the_map_is_zoomed():
+    """Only the changed artists are drawn on an update (over a saved copy of the rest),
+    and a title drawn before alike over the same pixels is put back; the image must be the
+    whole figure's, pixel for pixel, after every kind of slider, the ring (new axis
+    limits) and a new dpi included. The map panel is zoomed onto the true obstacles."""
+    ex = _explorer()
+    ex.update()
+    # d_th and sigma go back to earlier values, so that titles drawn before are put back,
+    # over each of two backgrounds (the ring's new axis limits draw the whole figure)
+    reused = _updates_against_whole_redraws(ex, (
+        {"d_th": 0.25}, {"d_th": 0.3}, {"d_th": 0.25}, {"sigma": 9.0}, {"sigma": 5.0},
+        {"ring": 2}, {"d_th": 0.3}, {"max_span_deg": 3.0}, {"theta_deg": 0.25},
+        {"extrinsics": "coarse"}, {"d_th": 0.25}, {"dpi": 60}, {"d_th": 0.3}))
+    # the map's title (sigma, zoom) was put back on d_th moves
+    assert sum(r.count(ex._ax_c.title) for r in reused) >= 4, reused
     x0, y0, x1, y1 = ex.map_zoom
     ys, xs = np.nonzero(ex.frame.label >= 2)
     assert x0 <= xs.min() and xs.max() <= x1 and y0 <= ys.min() and ys.max() <= y1
     assert (x1 - x0 + 1) < ex.calib.width and "zoom" in ex._ax_c.get_title()
+
+
+def test_a_title_is_drawn_again_where_the_pixels_under_it_changed():
+    """The map's image reaches a pixel row into its title's padded box: on this frame,
+    with sigma 15, that row changes with d_th, so the title kept from an earlier update
+    must not be put back over it (a restored title once brought back the old row)."""
+    seq = sample_sequence("test", 0)
+    ex = BreakpointExplorer(seq.read_frame(seq.indices[1]), seq.calibration)
+    ex.update()
+    reused = _updates_against_whole_redraws(ex, (
+        {"sigma": 15.0, "d_th": 0.05}, {"d_th": 0.1}, {"d_th": 0.05}, {"d_th": 0.1}))
+    assert any(reused), reused  # the other titles are still put back
 
 
 def test_an_obstacle_of_a_few_pixels_is_ringed_and_the_legend_says_so():

@@ -34,10 +34,6 @@ def _figure_png(fig) -> bytes:
     return _canvas_png(fig.canvas)
 
 
-#: Pixels around a title's text box that its glyphs' antialiased edges may reach.
-_TEXT_PAD_PX = 3
-
-
 def _canvas_png(canvas) -> bytes:
     """Encode what an Agg canvas holds now as PNG (OpenCV, light compression, one row
     filter: :func:`smallobs_lite.files.png_params`)."""
@@ -64,6 +60,10 @@ def _agg_figure(figsize):
     return fig
 
 
+#: Pixels around a title's text box that its glyphs' antialiased edges may reach.
+_TEXT_PAD_PX = 3
+
+
 class _FigureWidget:
     """What both explorers share: an Agg figure built once by ``figure()``, artists updated
     by ``_update_artists()``, and an ``ipywidgets.Image`` refreshed on every control change.
@@ -77,15 +77,16 @@ class _FigureWidget:
         self._image = None
         self._background = None
         self._background_key = None
-        self._texts: dict = {}  # a title's pixels over the background, by its string
+        # a title's box before and after it was drawn, by the title and what it shows
+        self._title_pixels: dict = {}
         self.widget = None
         self.timings: dict[str, list[float]] = {"recompute": [], "redraw": []}
 
     def _dynamic(self) -> list | None:
         """The artists a slider can change, in drawing order (None: redraw everything).
 
-        A Text among them must lie where no other of them draws (a title): its pixels
-        are put back from an earlier update that drew the same string (``_draw_text``).
+        A Text among them (a title) is put back from an earlier update where it was
+        drawn alike over the same pixels (``_draw_text``).
         """
         return None
 
@@ -105,14 +106,15 @@ class _FigureWidget:
         dyn = self._dynamic()
         if dyn is None:
             return _figure_png(fig)
-        canvas, key = fig.canvas, self._static_key()
+        # the figure's size in pixels too: a new size or dpi draws everything again
+        canvas, key = fig.canvas, (self._static_key(), tuple(fig.bbox.bounds))
         if self._background is None or key != self._background_key:
             for a in dyn:
                 a.set_animated(True)  # left out of canvas.draw(), drawn below
             canvas.draw()
             self._background = canvas.copy_from_bbox(fig.bbox)
             self._background_key = key
-            self._texts = {}
+            self._title_pixels = {}
         else:
             canvas.restore_region(self._background)
         from matplotlib.text import Text
@@ -125,33 +127,40 @@ class _FigureWidget:
         return _canvas_png(canvas)
 
     def _draw_text(self, fig, canvas, text) -> None:
-        """Draw a title over the saved background, or put back its pixels from an update
-        that drew the same string in the same place and colour.
+        """Draw a title, or put back its pixels from an update that drew it alike (the
+        same string, place, font, colour, alpha and angle) over the same pixels.
 
         Matplotlib 3.11 renders text glyph by glyph in Python (about 0.1 ms a glyph on
         the project's 2-core test machine): chapter 02's three titles, some 200 glyphs,
         were over half of an update's time, though a slider changes one or two of them.
-        A title lies outside its axes, where no other changing artist draws, so its box
-        (padded for the glyphs' antialiased edges) over the background is all it takes;
-        tests/test_widgets.py compares every update with a whole redraw, pixel for pixel.
+        The title's box, padded for the glyphs' antialiased edges, is kept before and
+        after it is drawn; the kept result is put back only where the box holds the same
+        pixels as then (the map's image reaches a pixel row into its title's padded
+        box). tests/test_widgets.py compares updates with a whole redraw, pixel for pixel.
         """
         from matplotlib.transforms import Bbox
 
         box = text.get_window_extent(canvas.get_renderer())
-        key = (id(text), text.get_text(), str(text.get_color()), text.get_visible(),
-               tuple(np.round(box.bounds, 3)))
-        saved = self._texts.get(key)
-        if saved is not None:
-            canvas.restore_region(saved)
-            return
-        fig.draw_artist(text)
         pad = _TEXT_PAD_PX
         region = Bbox.intersection(Bbox([[box.x0 - pad, box.y0 - pad],
                                          [box.x1 + pad, box.y1 + pad]]), fig.bbox)
-        if region is not None and text.get_visible():
-            if len(self._texts) > 64:  # a long session of slider moves
-                self._texts.clear()
-            self._texts[key] = canvas.copy_from_bbox(region)
+        if region is None or not text.get_visible() or not text.get_text():
+            fig.draw_artist(text)
+            return
+        key = (id(text), text.get_text(), tuple(np.round(box.bounds, 3)),
+               hash(text.get_fontproperties()), str(text.get_color()), text.get_alpha(),
+               text.get_rotation())
+        x0, y0, x1, y1 = canvas.copy_from_bbox(region).get_extents()
+        under = np.asarray(canvas.buffer_rgba())[y0:y1, x0:x1]
+        kept = self._title_pixels.get(key)
+        if kept is not None and np.array_equal(kept[0], under):
+            canvas.restore_region(kept[1])
+            return
+        under = under.copy()
+        fig.draw_artist(text)
+        if len(self._title_pixels) > 64:  # a long session of slider moves
+            self._title_pixels.clear()
+        self._title_pixels[key] = (under, canvas.copy_from_bbox(region))
 
     def update(self, **params) -> bytes:
         """Recompute, update the artists in place and redraw; returns the PNG bytes.
