@@ -129,7 +129,7 @@ def png_params(colour: bool) -> list[int]:
     if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV 4.11+; libpng tries all five else
         # One row filter instead of libpng choosing among all five per row: "sub" on
         # colour (24 vs 34 ms for a rendered 1280x720 frame, 4 % larger; 6.7 vs 12.9 ms
-        # and 7 % larger for chapter 02's 792x460 slider figure), none on labels and
+        # and 5-7 % larger for chapter 02's 792x460 slider figure), none on labels and
         # instance ids, whose flat runs the RLE already takes (1.5 vs 7 ms and 3.5 vs
         # 17 ms).
         params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB if colour
