@@ -448,14 +448,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     # scored at full resolution against the real labels
     if point is None:  # a checkpoint made before operating points: its arg-max
-        truth = {(name, k): (by_name[name].read_frame(k).label, None) for name, k in data.frames}
+        truth = {(name, k): (by_name[name].read_label(k), None) for name, k in data.frames}
         res = score_full_resolution(logits.argmax(1).astype("uint8"), data.frames, truth,
                                     on_frame=save_png if save is not None else None)
         how = "full (arg-max upsampled nearest: the checkpoint records no operating point)"
     else:
         score = PointScore(point)
         for (name, k), lg in zip(data.frames, logits, strict=True):
-            classes = score.add(lg, by_name[name].read_frame(k).label)
+            classes = score.add(lg, by_name[name].read_label(k))
             if save is not None:
                 save_png((name, k), classes)
         res = score.result()

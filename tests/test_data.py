@@ -99,6 +99,13 @@ def test_load_sequence_reads_frames(make_sequence):
         seq[4]
     with pytest.raises(TypeError):
         seq["a"]
+    # the label alone: the same array, None where there is none, and no image read
+    assert np.array_equal(seq.read_label(1), f.label) and seq.read_label(0) is None
+    label3 = seq[3].label
+    (path / "image" / "0000000003.png").unlink()
+    assert np.array_equal(seq.read_label(3), label3)
+    with pytest.raises(FileNotFoundError, match="0000000003.png"):
+        seq[3]
 
 
 def test_rgba_and_jpeg_images(make_sequence):
@@ -168,6 +175,9 @@ def test_bad_inputs_name_the_file(make_sequence, tmp_path):
     cv2.imwrite(str(path / "labels" / "0000000000.png"), np.zeros((10, 10), np.uint8))
     with pytest.raises(ValueError, match="0000000000.png.*label size 10x10 differs"):
         load_sequence(path)[0]
+    with pytest.raises(ValueError, match="0000000000.png.*label size 10x10 differs from the "
+                       "calibration"):
+        load_sequence(path).read_label(0)  # without the image, against the calibration
     # Missing scan file
     (path / "velodyne" / "0000000002.npy").unlink()
     with pytest.raises(FileNotFoundError, match="0000000002.npy"):

@@ -524,7 +524,7 @@ def _test_truth(test, refined: dict, s: AblationSettings, root: Path) -> dict:
     covered = reference_coverage(test, {(q.name, k) for q, k in keys}, s.method, refined)
     truth = {}
     for seq, k in keys:
-        label = seq.read_frame(k).label
+        label = seq.read_label(k)
         truth[(seq.name, k)] = (label, instance_meta(seq, k, label, covered[(seq.name, k)],
                                                      s.method.lidar.max_range))
     return truth

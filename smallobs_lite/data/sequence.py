@@ -258,6 +258,21 @@ class Sequence:
         path = self._scans.get(k, self.path / "velodyne" / f"{k:010d}.npy")
         return check_points(load_npy(path), source=str(path), invalid=self._invalid)
 
+    def read_label(self, k: int) -> np.ndarray | None:
+        """The (H, W) uint8 label of frame number ``k``, or None where it has no label file:
+        the label :meth:`read_frame` reads, without decoding the image (most of a frame's
+        read time), for a stage that needs only labels and scans; checked against the
+        calibration's size."""
+        path = self._labels.get(k)
+        if path is None:
+            return None
+        label = read_label(path)
+        c = self.calibration
+        if label.shape != (c.height, c.width):
+            raise ValueError(f"{path}: label size {label.shape[1]}x{label.shape[0]} differs "
+                             f"from the calibration's {c.width}x{c.height}")
+        return label
+
     def read_pose(self, k: int) -> np.ndarray | None:
         """``T_world_lidar`` of frame number ``k``, or None without an odometry file."""
         path = self.odometry_file(k)

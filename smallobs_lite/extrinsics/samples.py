@@ -93,11 +93,13 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
     for k in (seq.indices if frames is None else frames):
         if k not in seq.indices:
             raise ValueError(f"frames: {k} is not a frame of {seq.name}")
-        fr = seq.read_frame(k)
-        if fr.label is None:
+        label = seq.read_label(k)  # the image is not needed: not decoded
+        if label is None:
             continue
-        mask = fr.label >= 2
-        result = run_frame(fr, params=method) if select == "detector" or p.edge > 0 else None
+        points = seq.read_points(k)
+        mask = label >= 2
+        result = run_frame(points, params=method) if select == "detector" or p.edge > 0 \
+            else None
         if p.edge > 0 and (result.road is None or result.scan is None):
             if not no_road:
                 warnings.warn(f"make_samples: {seq.name}: the LiDAR stage gives no road "
@@ -107,18 +109,18 @@ def make_samples(seq, frames=None, select: str = "detector", T_init=None,
             no_road = True
         elif p.edge > 0:
             e_pts, e_rings = edge_points(result)
-            e = edge_sample(e_pts, fr.label, calib, T_init, int(k), e_rings)
+            e = edge_sample(e_pts, label, calib, T_init, int(k), e_rings)
             if e is not None:
                 out.append(e)
         if not mask.any():
             continue
-        out += _obstacle_samples(seq, int(k), fr, mask, result, select, T_init, p)
+        out += _obstacle_samples(seq, int(k), points, mask, result, select, T_init, p)
     for s in out:
         s.sequence = seq.name
     return out
 
 
-def _obstacle_samples(seq, k: int, fr, mask, result, select: str, T_init,
+def _obstacle_samples(seq, k: int, points, mask, result, select: str, T_init,
                       p: RefineParams) -> list[CalibSample]:
     """One labelled frame's obstacle samples (:func:`make_samples`): its chosen points
     near an annotated obstacle with ``T_init``, paired with their obstacle."""
@@ -136,10 +138,10 @@ def _obstacle_samples(seq, k: int, fr, mask, result, select: str, T_init,
     else:
         chosen = result.obstacle_mask
         if p.max_range_m is not None:
-            chosen = chosen & (np.linalg.norm(np.asarray(fr.points[:, :3], np.float64),
+            chosen = chosen & (np.linalg.norm(np.asarray(points[:, :3], np.float64),
                                               axis=1) <= p.max_range_m)
-    pts = np.asarray(fr.points[chosen, :3], np.float64)
-    rings = np.asarray(fr.points[chosen, 4]).astype(np.int64)
+    pts = np.asarray(points[chosen, :3], np.float64)
+    rings = np.asarray(points[chosen, 4]).astype(np.int64)
     pr = project(pts, calib, T_cam_lidar=T_init)
     ij = np.clip(np.round(pr.uv).astype(np.int64), 0, [W - 1, H - 1]) if len(pts) else \
         np.zeros((0, 2), np.int64)
