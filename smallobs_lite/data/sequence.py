@@ -259,10 +259,10 @@ class Sequence:
         return check_points(load_npy(path), source=str(path), invalid=self._invalid)
 
     def read_label(self, k: int) -> np.ndarray | None:
-        """The (H, W) uint8 label of frame number ``k``, or None where it has no label file:
-        the label :meth:`read_frame` reads, without decoding the image (most of a frame's
-        read time), for a stage that needs only labels and scans; checked against the
-        calibration's size."""
+        """The (H, W) uint8 label of frame number ``k``, or None where it has no label file,
+        checked against the calibration's size: what :meth:`read_frame` reads as the
+        label, here without decoding the image (most of a frame's read time), for a stage
+        that needs only labels and scans."""
         path = self._labels.get(k)
         if path is None:
             return None
@@ -290,21 +290,14 @@ class Sequence:
         if img_path is None:
             raise FileNotFoundError(f"{self.path / 'image'}: no image for frame {k}")
         image = read_image(img_path)
-        label = None
-        if k in self._labels:
-            label = read_label(self._labels[k])
-            if label.shape != image.shape[:2]:
-                raise ValueError(
-                    f"{self._labels[k]}: label size {label.shape[1]}x{label.shape[0]} differs "
-                    f"from image {img_path.name} size {image.shape[1]}x{image.shape[0]}"
-                )
         c = self.calibration
         if (image.shape[1], image.shape[0]) != (c.width, c.height):
             raise ValueError(
                 f"{img_path}: image size {image.shape[1]}x{image.shape[0]} differs from the "
                 f"calibration's {c.width}x{c.height}"
             )
-        return Frame(image=image, label=label, points=self.read_points(k),
+        # the label against the calibration, and so against the image
+        return Frame(image=image, label=self.read_label(k), points=self.read_points(k),
                      pose=self.read_pose(k), index=k)
 
 
