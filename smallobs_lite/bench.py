@@ -15,7 +15,14 @@ import warnings
 import numpy as np
 
 __all__ = ["run_bench", "bench_synth", "bench_lidar", "bench_temporal", "bench_widgets",
-           "bench_segmenter", "bench_training_blocks", "median_time", "bench_first_call"]
+           "bench_segmenter", "bench_training_blocks", "median_time", "bench_first_call",
+           "host_reference", "host_report"]
+
+#: Steps of :func:`host_reference`'s loop: about 11 ms on the project's 2-core AMD EPYC
+#: machine, and 20-22 ms in the spells when its host ran it at half speed (2026-12-24).
+HOST_LOOP = 200_000
+#: A run whose host reference at one end is this many times the other's is flagged.
+HOST_DRIFT = 1.25
 
 
 def median_time(fn, repeats: int = 30, warmup: int = 3) -> float:
@@ -402,13 +409,48 @@ def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str
                                                             "total")}
 
 
+def host_reference(repeats: int = 5) -> float:
+    """Median seconds of a fixed pure-Python loop (:data:`HOST_LOOP` steps, one core).
+
+    The yardstick every ``bench`` report prints before and after its figures: it needs no
+    library and changes only with the machine, so two reports (two machines, or one
+    machine on two days) can be compared through it, and a run during which the machine
+    slowed down (another job, power saving, a shared host's neighbours) shows it.
+    """
+    def loop() -> int:
+        s = 0
+        for i in range(HOST_LOOP):
+            s += i * i
+        return s
+
+    return median_time(loop, repeats, 1)
+
+
+def host_report(before: float, after: float) -> str:
+    """The report's last lines: the host reference [s] at both ends of the run, and a
+    warning when one is more than :data:`HOST_DRIFT` times the other (a check at the ends
+    only: a slowdown that came and went inside the run is not seen)."""
+    line = (f"host reference (a fixed pure-Python loop, one core): {before * 1e3:.1f} ms "
+            f"before, {after * 1e3:.1f} ms after")
+    ratio = max(before, after) / max(min(before, after), 1e-12)
+    if ratio > HOST_DRIFT:
+        line += (f"\n  warning: the machine ran {ratio:.1f}x slower at one end of this run "
+                 "than at the other (another job, power saving or a shared host): these "
+                 "figures may mix two speeds; run it again on an idle machine")
+    return line
+
+
 def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
+    """Run and print the benchmark ``what`` (a key of ``BENCHES``), framed by the host
+    reference (:func:`host_report`). Explained in the README ("Commands")."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     if frames < 1 or repeats < 1:
         raise ValueError("--frames and --repeats must be positive")
     if what not in BENCHES:
         raise ValueError(f"unknown benchmark {what!r}")
+    before = host_reference()
     BENCHES[what](frames, repeats, cores)
+    print(host_report(before, host_reference()))
     return 0
 
 

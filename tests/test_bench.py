@@ -34,3 +34,32 @@ def test_lidar_bench_reports_run_frames_own_stages():
     # The KITTI-size row: a 64-ring scan of more than 120k points, its plane inside run_frame.
     assert r["kitti_points"] > 120_000
     assert 0 < r["kitti_plane"] < r["kitti_run_frame"]
+
+
+def test_every_report_ends_with_the_host_reference(monkeypatch, capsys):
+    from smallobs_lite import bench
+
+    monkeypatch.setitem(bench.BENCHES, "stub", lambda frames, repeats, cores: print("row"))
+    times = iter([0.0110, 0.0113])
+    monkeypatch.setattr(bench, "host_reference", lambda: next(times))
+    assert bench.run_bench("stub") == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out == ["row", "host reference (a fixed pure-Python loop, one core): 11.0 ms "
+                   "before, 11.3 ms after"]
+
+
+def test_a_run_whose_machine_slowed_down_says_so():
+    from smallobs_lite.bench import HOST_DRIFT, host_report
+
+    for before, after in ((0.011, 0.021), (0.021, 0.011)):
+        text = host_report(before, after)
+        assert "warning: the machine ran 1.9x slower at one end" in text, text
+    assert "warning" not in host_report(0.0110, 0.0110 * HOST_DRIFT * 0.99)
+    assert "warning" in host_report(0.0110, 0.0110 * HOST_DRIFT * 1.01)
+
+
+def test_the_host_reference_times_its_loop():
+    from smallobs_lite.bench import host_reference
+
+    t = host_reference(repeats=1)
+    assert 1e-4 < t < 5.0  # 200,000 interpreted steps: milliseconds, on any machine
