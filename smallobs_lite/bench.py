@@ -7,6 +7,7 @@ here, printed with the machine's core count.
 from __future__ import annotations
 
 import os
+import platform
 import shutil
 import tempfile
 import time
@@ -18,8 +19,9 @@ __all__ = ["run_bench", "bench_synth", "bench_lidar", "bench_temporal", "bench_w
            "bench_segmenter", "bench_training_blocks", "median_time", "bench_first_call",
            "host_reference", "host_report"]
 
-#: Steps of :func:`host_reference`'s loop: about 11 ms on the project's 2-core AMD EPYC
-#: machine, and 20-22 ms in the spells when its host ran it at half speed (2026-12-24).
+#: Steps of :func:`host_reference`'s loop: about 11 ms with Python 3.11 on the project's
+#: 2-core AMD EPYC machine, and 20-22 ms in the spells when its host ran it at half speed
+#: (2026-12-24).
 HOST_LOOP = 200_000
 #: A run whose host reference at one end is this many times the other's is flagged.
 HOST_DRIFT = 1.25
@@ -412,11 +414,29 @@ def bench_synth(frames: int = 20, repeats: int = 3, warmup: int = 2) -> dict[str
 def host_reference(repeats: int = 5) -> float:
     """Median seconds of a fixed pure-Python loop (:data:`HOST_LOOP` steps, one core).
 
-    The yardstick every ``bench`` report prints before and after its figures: it needs no
-    library and changes only with the machine, so two reports (two machines, or one
-    machine on two days) can be compared through it, and a run during which the machine
-    slowed down (another job, power saving, a shared host's neighbours) shows it.
+    The yardstick of every ``bench`` report: timed before and after the benchmark, and
+    printed at its end (:func:`host_report`). It needs no library, so it changes with the
+    machine's single-core speed and the Python build only: two reports whose references
+    agree ran at the same host speed, and a report whose two ends disagree ran while the
+    machine changed speed (another job, power saving, a shared host's neighbours). It says
+    nothing about memory bandwidth, SIMD or the second core, which numpy, numba and torch
+    figures also depend on.
+
+    Parameters
+    ----------
+    repeats : int
+        Timed runs of the loop (after one untimed run); at least 1.
+
+    Returns
+    -------
+    float
+        The median of the timed runs [s].
+
+    Explained in the README ("For developers").
     """
+    if repeats < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats}")
+
     def loop() -> int:
         s = 0
         for i in range(HOST_LOOP):
@@ -427,22 +447,45 @@ def host_reference(repeats: int = 5) -> float:
 
 
 def host_report(before: float, after: float) -> str:
-    """The report's last lines: the host reference [s] at both ends of the run, and a
-    warning when one is more than :data:`HOST_DRIFT` times the other (a check at the ends
-    only: a slowdown that came and went inside the run is not seen)."""
-    line = (f"host reference (a fixed pure-Python loop, one core): {before * 1e3:.1f} ms "
-            f"before, {after * 1e3:.1f} ms after")
-    ratio = max(before, after) / max(min(before, after), 1e-12)
+    """The last lines of a ``bench`` report: the host reference at both ends of the run,
+    and a warning when one is more than :data:`HOST_DRIFT` times the other.
+
+    Only the two ends are compared: a slowdown that came and went inside the run is not
+    seen, so a report without the warning may still mix two speeds.
+
+    Parameters
+    ----------
+    before, after : float
+        :func:`host_reference` before and after the benchmark [s], finite and positive.
+
+    Returns
+    -------
+    str
+        One line, or two with the warning.
+
+    Explained in the README ("For developers").
+    """
+    for name, v in (("before", before), ("after", after)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name}: a host reference is a positive time in seconds, "
+                             f"got {v!r}")
+    line = (f"host reference (a fixed pure-Python loop, one core, Python "
+            f"{platform.python_version()}): {before * 1e3:.1f} ms before, "
+            f"{after * 1e3:.1f} ms after")
+    ratio = max(before, after) / min(before, after)
     if ratio > HOST_DRIFT:
-        line += (f"\n  warning: the machine ran {ratio:.1f}x slower at one end of this run "
+        line += (f"\n  warning: the machine ran {ratio:.2f}x slower at one end of this run "
                  "than at the other (another job, power saving or a shared host): these "
-                 "figures may mix two speeds; run it again on an idle machine")
+                 "figures may mix two speeds; run it again when the machine is quiet")
     return line
 
 
 def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
-    """Run and print the benchmark ``what`` (a key of ``BENCHES``), framed by the host
-    reference (:func:`host_report`). Explained in the README ("Commands")."""
+    """Run and print the benchmark ``what`` (a key of ``BENCHES``), then the host
+    reference timed before and after it (:func:`host_report`). Returns the exit code, 0.
+
+    Explained in the README ("For developers").
+    """
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     if frames < 1 or repeats < 1:
         raise ValueError("--frames and --repeats must be positive")

@@ -36,30 +36,52 @@ def test_lidar_bench_reports_run_frames_own_stages():
     assert 0 < r["kitti_plane"] < r["kitti_run_frame"]
 
 
-def test_every_report_ends_with_the_host_reference(monkeypatch, capsys):
+def test_every_report_ends_with_the_host_reference_timed_at_both_ends(monkeypatch, capsys):
+    import platform
+
     from smallobs_lite import bench
 
-    monkeypatch.setitem(bench.BENCHES, "stub", lambda frames, repeats, cores: print("row"))
+    calls = []
     times = iter([0.0110, 0.0113])
-    monkeypatch.setattr(bench, "host_reference", lambda: next(times))
+    monkeypatch.setitem(bench.BENCHES, "stub",
+                        lambda frames, repeats, cores: (calls.append("bench"), print("row")))
+    monkeypatch.setattr(bench, "host_reference", lambda: (calls.append("ref"), next(times))[1])
     assert bench.run_bench("stub") == 0
+    assert calls == ["ref", "bench", "ref"]
     out = capsys.readouterr().out.splitlines()
-    assert out == ["row", "host reference (a fixed pure-Python loop, one core): 11.0 ms "
-                   "before, 11.3 ms after"]
+    assert out == ["row", "host reference (a fixed pure-Python loop, one core, Python "
+                   f"{platform.python_version()}): 11.0 ms before, 11.3 ms after"]
 
 
 def test_a_run_whose_machine_slowed_down_says_so():
+    import pytest
+
     from smallobs_lite.bench import HOST_DRIFT, host_report
 
     for before, after in ((0.011, 0.021), (0.021, 0.011)):
         text = host_report(before, after)
-        assert "warning: the machine ran 1.9x slower at one end" in text, text
-    assert "warning" not in host_report(0.0110, 0.0110 * HOST_DRIFT * 0.99)
-    assert "warning" in host_report(0.0110, 0.0110 * HOST_DRIFT * 1.01)
+        assert "warning: the machine ran 1.91x slower at one end" in text, text
+    assert "warning" not in host_report(1.0, HOST_DRIFT)  # 1.25 exactly: not more than it
+    assert "warning" in host_report(1.0, HOST_DRIFT * 1.001)
+    for bad in (0.0, -0.01, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="positive time"):
+            host_report(bad, 0.011)
 
 
-def test_the_host_reference_times_its_loop():
-    from smallobs_lite.bench import host_reference
+def test_the_host_reference_is_the_median_of_its_loop(monkeypatch):
+    import pytest
 
-    t = host_reference(repeats=1)
-    assert 1e-4 < t < 5.0  # 200,000 interpreted steps: milliseconds, on any machine
+    from smallobs_lite import bench
+
+    seen = {}
+
+    def fake_median_time(fn, repeats, warmup):
+        seen.update(result=fn(), repeats=repeats, warmup=warmup)
+        return 0.5
+
+    monkeypatch.setattr(bench, "median_time", fake_median_time)
+    monkeypatch.setattr(bench, "HOST_LOOP", 4)
+    assert bench.host_reference(repeats=7) == 0.5
+    assert seen == {"result": 0 + 1 + 4 + 9, "repeats": 7, "warmup": 1}
+    with pytest.raises(ValueError, match="repeats"):
+        bench.host_reference(repeats=0)
