@@ -150,13 +150,12 @@ class _FigureWidget:
         key = (id(text), text.get_text(), tuple(np.round(box.bounds, 3)),
                hash(text.get_fontproperties()), str(text.get_color()), text.get_alpha(),
                text.get_rotation())
-        x0, y0, x1, y1 = canvas.copy_from_bbox(region).get_extents()
-        under = np.asarray(canvas.buffer_rgba())[y0:y1, x0:x1]
+        # a BufferRegion is an (h, w, 4) array to numpy: the pixels under the box now
+        under = np.asarray(canvas.copy_from_bbox(region))
         kept = self._title_pixels.get(key)
         if kept is not None and np.array_equal(kept[0], under):
             canvas.restore_region(kept[1])
             return
-        under = under.copy()
         fig.draw_artist(text)
         if len(self._title_pixels) > 64:  # a long session of slider moves
             self._title_pixels.clear()
