@@ -44,6 +44,7 @@ __all__ = [
     "Projection",
     "project",
     "pixel_index",
+    "atan2_f32",
     "distort_normalized",
     "so3_exp_torch",
     "skew_torch",
@@ -396,6 +397,138 @@ def pixel_index(uv) -> np.ndarray:
     (N, 2) int64 ``[col, row]``: index an image as ``img[row, col]``.
     """
     return np.floor(np.asarray(uv, dtype=np.float64) + 0.5).astype(np.int64)
+
+
+# atan2_f32: fdlibm's single-precision arctangent (Sun Microsystems, 1993; the atan2f of
+# glibc up to 2.40, FreeBSD and newlib). Per interval k = 0..4 of t = |y / x| (split at
+# the breaks): the reduction t' = (p t - q) / (p + q t), i.e. t, (2t - 1)/(2 + t),
+# (t - 1)/(1 + t), (t - 1.5)/(1 + 1.5 t), -1/t, each the same float32 operations as
+# fdlibm's; then atan(centre) as hi + lo. One row per k, so one gather fetches all four.
+_ATAN_BREAKS = tuple(np.float32(b) for b in (0.4375, 0.6875, 1.1875, 2.4375))
+_ATAN_TABLE = np.array([[1, 0, 0.0, 0.0],
+                        [2, 1, 4.6364760399e-01, 5.0121582440e-09],
+                        [1, 1, 7.8539812565e-01, 3.7748947079e-08],
+                        [1, 1.5, 9.8279368877e-01, 3.4473217170e-08],
+                        [0, 1, 1.5707962513e+00, 7.5497894159e-08]], np.float32)
+_ATAN_ROWS = _ATAN_TABLE.view(np.complex128).ravel()  # 16 bytes: one row of four float32
+_ATAN_POLY = tuple(np.float32(c) for c in (
+    3.3333334327e-01, -2.0000000298e-01, 1.4285714924e-01, -1.1111110449e-01,
+    9.0908870101e-02, -7.6918758452e-02, 6.6610731184e-02, -5.8335702866e-02,
+    4.9768779427e-02, -3.6531571299e-02, 1.6285819933e-02))
+_F32_PI = np.float32(3.1415927410e+00)
+_F32_PI_2 = np.float32(1.5707963705e+00)
+_F32_PI_4 = np.float32(7.8539818525e-01)
+_F32_PI_LO = np.float32(-8.7422776573e-08)
+
+
+def _atan_f32_nonneg(t: np.ndarray) -> np.ndarray:
+    """fdlibm's atanf of finite t >= 0 (1-D float32), in float32 operations only."""
+    k = (t >= _ATAN_BREAKS[0]).view(np.int8)
+    for b in _ATAN_BREAKS[1:]:
+        k = k + (t >= b).view(np.int8)
+    row = _ATAN_ROWS.take(k).view(np.float32).reshape(-1, 4)
+    p, q = row[:, 0], row[:, 1]
+    x = p * t
+    x -= q
+    den = q * t
+    den += p
+    x /= den
+    z = x * x
+    w = z * z
+    a = _ATAN_POLY
+    # fdlibm's split of the degree-11 polynomial into its odd and even parts, in its order
+    s1 = w * a[10]
+    s1 += a[8]
+    for c in (a[6], a[4], a[2], a[0]):
+        s1 *= w
+        s1 += c
+    s1 *= z
+    s2 = w * a[9]
+    s2 += a[7]
+    for c in (a[5], a[3], a[1]):
+        s2 *= w
+        s2 += c
+    s2 *= w
+    s1 += s2
+    s1 *= x
+    s1 -= row[:, 3]
+    s1 -= x
+    r = row[:, 2] - s1
+    big = t >= np.float32(2.0 ** 25)
+    if big.any():
+        r[big] = _ATAN_TABLE[4, 2] + _ATAN_TABLE[4, 3]
+    tiny = t < np.float32(2.0 ** -29)
+    if tiny.any():
+        r[tiny] = t[tiny]
+    return r
+
+
+def atan2_f32(y, x) -> np.ndarray:
+    """float32 ``atan2(y, x)`` [rad] in (-pi, pi], the same bits on every CPU and system.
+
+    numpy's ``arctan2`` calls the C library on most CPUs but Intel's SVML on AVX-512 ones,
+    and C libraries differ (glibc 2.41 made its ``atan2f`` correctly rounded): the same
+    float32 inputs give azimuths a last bit apart, and the LiDAR stage's ring order and
+    breakpoint decisions can follow them. This is fdlibm's ``atan2f`` (the C library's of
+    glibc up to 2.40, FreeBSD and newlib; within 1.5 ulp of the exact value) written in numpy
+    float32 additions, multiplications and divisions, which IEEE 754 rounds alike
+    everywhere. Checked bit for bit against glibc 2.36's ``atan2f`` on random, edge and
+    special values (``tests/test_geometry.py``), so on such a system it changes nothing.
+
+    Parameters
+    ----------
+    y, x : array_like, broadcast together; cast to float32.
+
+    Returns
+    -------
+    float32 ndarray of the broadcast shape. Special values as C99's ``atan2``
+    (signed zeros, infinities; NaN in, NaN out).
+
+    Explained in ``notebooks/00_setup_check.ipynb`` ("Same results on another CPU"); the
+    azimuths it gives order each ring in ``notebooks/02_breakpoint_geometry.ipynb``.
+    """
+    y = np.asarray(y, dtype=np.float32)
+    x = np.asarray(x, dtype=np.float32)
+    if y.shape != x.shape:
+        y, x = np.broadcast_arrays(y, x)
+    shape = y.shape
+    y, x = np.ravel(y), np.ravel(x)
+    hx, hy = x.view(np.int32), y.view(np.int32)
+    ix = hx & np.int32(0x7FFFFFFF)  # the bits of |x|, |y|: fdlibm branches on them
+    iy = hy & np.int32(0x7FFFFFFF)
+    with np.errstate(all="ignore"):
+        t = iy.view(np.float32) / ix.view(np.float32)
+        special = ix.size > 0 and (min(ix.min(), iy.min()) == 0
+                                   or max(ix.max(), iy.max()) >= 0x7F800000)
+        if special:
+            t[~np.isfinite(t)] = 0  # those results are set below
+        z = _atan_f32_nonneg(t)
+        e = iy - ix
+        e >>= 23  # the difference of the exponents (fdlibm's k)
+        if e.size and e.max() > 60:
+            z[e > 60] = _F32_PI_2 + np.float32(0.5) * _F32_PI_LO
+        if e.size and e.min() < -60:
+            z[(e < -60) & (hx < 0)] = 0
+        # x < 0: pi - (z - pi_lo); then y's sign, as the result is odd in y
+        np.subtract(_F32_PI, z - _F32_PI_LO, out=z, where=hx < 0)
+        bits = z.view(np.int32)
+        bits ^= hy & np.int32(-0x80000000)
+        r = z
+        if special:
+            neg_x, neg_y = hx < 0, hy < 0
+            xinf, yinf = ix == 0x7F800000, iy == 0x7F800000
+
+            def signed(v):
+                return np.where(neg_y, -v, v)
+
+            corner = np.where(neg_x, np.float32(3.0) * _F32_PI_4, _F32_PI_4)
+            r = np.where(yinf, signed(_F32_PI_2), r)
+            r = np.where(xinf, signed(np.where(yinf, corner,
+                                               np.where(neg_x, _F32_PI, np.float32(0)))), r)
+            r = np.where(ix == 0, signed(_F32_PI_2), r)
+            r = np.where(iy == 0, np.where(neg_x, signed(_F32_PI), y), r)
+            r = np.where((ix > 0x7F800000) | (iy > 0x7F800000), x + y, r)
+    return r.astype(np.float32, copy=False).reshape(shape)
 
 
 # --------------------------------------------------------------------------- torch

@@ -4,6 +4,7 @@ a real VLP-16 at distance."""
 from __future__ import annotations
 
 import json
+import os
 import platform
 import shutil
 import subprocess
@@ -219,9 +220,13 @@ def test_regenerates_the_same_data_on_an_emulated_cpu_without_avx2(tiny_set, tmp
             "generate(sys.argv[1], preset='tiny', frames=2, progress=False); "
             "print(json.dumps(dispatch_report()))")
     python = str(Path(sys.prefix) / "bin" / "python")  # the venv's, not its target
+    # OpenBLAS is told the emulated CPU's kernel family: under qemu-user its own detection
+    # can follow the host (on an AMD Zen 5 host OpenBLAS 0.3.31 picked Haswell, whose FMA
+    # kernels qemu 7.2 cannot run: SIGILL), while on an AVX2 host it found Sandybridge.
+    env = dict(os.environ, OPENBLAS_CORETYPE="Sandybridge")
     r = subprocess.run([QEMU, "-cpu", "SandyBridge", python, "-c", code,
                         str(tmp_path / "emulated")], capture_output=True, text=True,
-                       timeout=900)
+                       timeout=900, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     used = json.loads(r.stdout.strip().splitlines()[-1])
     assert used["numpy"] == [] and used["torch"] == "DEFAULT", used

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry import atan2_f32
 from ..params import AZIMUTH_STEP_FALLBACK_DEG, AZIMUTH_STEP_MAX_DEG, LidarParams, resolve
 
 __all__ = [
@@ -216,15 +217,17 @@ def _valid_returns(P: np.ndarray):
     """Range [m] of every row (float32), and the rows with a finite ring and a positive
     finite range: their positions (None: all rows are), rings and azimuths [rad]."""
     # float32 geometry: ranges to 100 m keep ~10 um resolution, and the trigonometry and
-    # sorting run on half the memory. The prediction itself is computed in float64.
+    # sorting run on half the memory. The prediction itself is computed in float64. The
+    # azimuths decide ring order and breakpoints, so they are the same bits on every CPU
+    # (atan2_f32; numpy's arctan2 differs in the last bit on AVX-512 CPUs).
     x, y, z = (np.ascontiguousarray(P[:, i], dtype=np.float32) for i in range(3))
     ring_all = np.asarray(P[:, 4], dtype=np.float32)
     rng_all = _range32(x, y, z)
     ok = np.isfinite(rng_all) & np.isfinite(ring_all) & (rng_all > 0)
     if ok.all():
-        return rng_all, None, ring_all.astype(np.int64), np.arctan2(y, x)
+        return rng_all, None, ring_all.astype(np.int64), atan2_f32(y, x)
     idx = np.flatnonzero(ok)
-    return rng_all, idx, ring_all[idx].astype(np.int64), np.arctan2(y[idx], x[idx])
+    return rng_all, idx, ring_all[idx].astype(np.int64), atan2_f32(y[idx], x[idx])
 
 
 def _ring_order(ring, az32, idx, theta_deg):
@@ -393,7 +396,7 @@ def breakpoints_loop(points, params: LidarParams | None = None, **overrides) -> 
     P = np.asarray(points)
     x, y, z = (np.ascontiguousarray(P[:, i], dtype=np.float32) for i in range(3))
     rng32 = _range32(x, y, z)  # the same float32 ranges and azimuths
-    az32 = np.arctan2(y, x)
+    az32 = atan2_f32(y, x)
     rings: dict[int, list] = {}
     for i in range(P.shape[0]):
         r, ring = float(rng32[i]), float(P[i, 4])
