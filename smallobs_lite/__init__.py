@@ -41,6 +41,10 @@ import os
 # effect.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+# glibc's allocator keeps numpy's mid-size temporaries mapped (see the module), unless
+# the user chose its settings.
+from . import _malloc  # noqa: F401, I001
+
 # numpy's BLAS on one thread, unless the user chose a count (see the module): before
 # anything here imports numpy.
 from . import _blas  # noqa: F401

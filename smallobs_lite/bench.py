@@ -491,9 +491,12 @@ def run_bench(what: str, frames: int = 20, repeats: int = 3) -> int:
         raise ValueError("--frames and --repeats must be positive")
     if what not in BENCHES:
         raise ValueError(f"unknown benchmark {what!r}")
+    from .optional import allocator_state
+
     before = host_reference()
     BENCHES[what](frames, repeats, cores)
     print(host_report(before, host_reference()))
+    print(f"memory allocator: {allocator_state()}")
     return 0
 
 

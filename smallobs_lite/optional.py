@@ -17,7 +17,7 @@ import os
 
 __all__ = ["import_open3d", "import_torch", "has_numba", "torch_device", "torch_threads",
            "check_threads", "TORCH_THREADS", "SEGMENTER_THREADS", "available_cores",
-           "blas_threads"]
+           "blas_threads", "allocator_state"]
 
 #: torch's CPU threads of a notebook kernel (``sol.setup()``) and of the small networks:
 #: the Conv-1D baseline and the from-scratch loops of the chapters. A convolution splits
@@ -188,3 +188,11 @@ def blas_threads() -> tuple[int | None, bool]:
     from ._blas import blas_threads as counted
 
     return counted()
+
+
+def allocator_state() -> str:
+    """What the package did to glibc's allocator at import (``smallobs_lite/_malloc.py``
+    says why), or why it left it alone. Reported by ``sol.setup()`` and every ``bench``."""
+    from ._malloc import STATE
+
+    return STATE

@@ -36,7 +36,7 @@ def test_lidar_bench_reports_run_frames_own_stages():
     assert 0 < r["kitti_plane"] < r["kitti_run_frame"]
 
 
-def test_every_report_ends_with_the_host_reference_timed_at_both_ends(monkeypatch, capsys):
+def test_every_report_ends_with_the_host_reference_and_the_allocator(monkeypatch, capsys):
     import platform
 
     from smallobs_lite import bench
@@ -49,8 +49,11 @@ def test_every_report_ends_with_the_host_reference_timed_at_both_ends(monkeypatc
     assert bench.run_bench("stub") == 0
     assert calls == ["ref", "bench", "ref"]
     out = capsys.readouterr().out.splitlines()
+    from smallobs_lite.optional import allocator_state
+
     assert out == ["row", "host reference (a fixed pure-Python loop, one core, Python "
-                   f"{platform.python_version()}): 11.0 ms before, 11.3 ms after"]
+                   f"{platform.python_version()}): 11.0 ms before, 11.3 ms after",
+                   f"memory allocator: {allocator_state()}"]
 
 
 def test_a_run_whose_machine_slowed_down_says_so():

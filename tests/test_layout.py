@@ -15,7 +15,7 @@ import smallobs_lite
 ROOT = Path(smallobs_lite.__file__).resolve().parent
 #: The stages in import order: a module may import its own group and the groups above it.
 LAYERS = [
-    {"_blas", "params", "optional", "files", "geometry", "cpu"},
+    {"_blas", "_malloc", "params", "optional", "files", "geometry", "cpu"},
     {"data"},
     {"lidar"},
     {"maps"},

@@ -17,6 +17,7 @@ import numpy as np
 from ..optional import (
     SEGMENTER_THREADS,
     TORCH_THREADS,
+    allocator_state,
     blas_threads,
     import_open3d,
     preload_libusb,
@@ -108,6 +109,7 @@ class SetupReport:
             why = ("your own, from the environment" if self.blas_user else
                    "set by the package; OPENBLAS_NUM_THREADS before the import keeps yours")
             lines.append(f"numpy's BLAS threads {self.blas_threads} ({why})")
+        lines.append(f"memory allocator: {allocator_state()}")
         for name, ver in self.versions.items():
             lines.append(f"  {name:<24} {ver or 'MISSING'}")
         if self.samples:
