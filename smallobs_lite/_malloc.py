@@ -7,42 +7,51 @@ whenever more than its trim threshold (128 KiB) lies free there. The package's s
 and drop numpy temporaries of 100 KiB to a few MiB thousands of times a second (one
 float64 column of a 28,800-point sweep is 225 KiB; a training step's activations are
 MiBs), so their memory went back to the system and returned page by page, each page a
-fault. The package raises the mmap threshold to glibc's largest, :data:`MMAP_THRESHOLD`,
-and the trim threshold to :data:`TRIM_THRESHOLD`, with ``mallopt``. Timed in pairs
+fault. The package raises the mmap threshold to :data:`MMAP_THRESHOLD` (the ceiling of
+glibc's own dynamic threshold on 64-bit systems) and the trim threshold to
+:data:`TRIM_THRESHOLD`, with ``mallopt``. Timed in pairs
 against glibc's settings (``python tests/bench/allocator_pairs.py``, figures in the
 README's "The course", beside the BLAS threads): ``run_frame`` on a KITTI-size scan,
 ``predict()`` and a training step take 0.64-0.86x the time; the full VLP-16 sweep, whose
 temporaries glibc's raised thresholds already kept, the same.
 
 It changes where memory comes from, never what is computed (the committed stage outputs
-are checked bit for bit with it, ``tests/test_stage_outputs.py``). The cost: up to
-:data:`TRIM_THRESHOLD` of freed memory stays with the process for its next arrays, instead
-of going back to the system at once.
+are checked bit for bit with it, ``tests/test_stage_outputs.py``). The cost: freed memory
+stays with the process for its next arrays instead of going back to the system at once,
+up to :data:`TRIM_THRESHOLD` at the top of each of glibc's arenas (one per thread that
+allocates, at most 8 per core), and more where live blocks sit above freed ones.
 
 Left alone: a C library other than glibc (macOS, Windows, musl: their allocators keep
 their own policies), an allocator preloaded in its place (``LD_PRELOAD`` naming one),
-and a choice of the user's: ``SMALLOBS_MALLOC=system``, any of glibc's ``MALLOC_*_``
-variables, or ``GLIBC_TUNABLES`` with a ``glibc.malloc`` setting.
+and a choice of the user's: ``SMALLOBS_MALLOC=system``, any of glibc's variables in
+:data:`USER_VARIABLES`, or ``GLIBC_TUNABLES`` with a ``glibc.malloc`` setting.
 """
 
 from __future__ import annotations
 
 import os
-import platform
+import re
 
-#: Blocks up to this size come from the heap (glibc's maximum on 64-bit systems).
+#: Blocks up to this size come from the heap.
 MMAP_THRESHOLD = 32 * 1024 * 1024
-#: Free memory at the heap's top kept for reuse, up to this size.
+#: Free memory at the top of an arena kept for reuse, up to this size.
 TRIM_THRESHOLD = 256 * 1024 * 1024
 # mallopt's parameter numbers (glibc's malloc.h)
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-#: glibc's variables through which a user sets the allocator.
+#: glibc's variables that set its heap's thresholds and arenas: a user who set one chose.
 USER_VARIABLES = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_",
-                  "MALLOC_MMAP_MAX_", "MALLOC_ARENA_MAX")
+                  "MALLOC_MMAP_MAX_", "MALLOC_ARENA_MAX", "MALLOC_ARENA_TEST")
+# Preloaded libraries that replace malloc: jemalloc, tcmalloc, mimalloc, Hoard, ...
+_ALLOCATOR = re.compile(r"malloc|hoard", re.IGNORECASE)
 
 
-def _users_choice(environ) -> str | None:
-    """Why the allocator is the user's to set (None: it is not)."""
+def users_choice(environ) -> str | None:
+    """Why the allocator is left alone by the user's choice (None: it is not).
+
+    Parameters
+    ----------
+    environ : mapping of environment variables.
+    """
     if environ.get("SMALLOBS_MALLOC", "").strip().lower() == "system":
         return "SMALLOBS_MALLOC=system"
     for v in USER_VARIABLES:
@@ -50,9 +59,19 @@ def _users_choice(environ) -> str | None:
             return f"{v} is set"
     if "glibc.malloc." in environ.get("GLIBC_TUNABLES", ""):
         return "GLIBC_TUNABLES sets glibc.malloc"
-    if "malloc" in os.path.basename(environ.get("LD_PRELOAD", "")).lower():
-        return "another allocator is preloaded (LD_PRELOAD)"
+    # LD_PRELOAD: entries separated by spaces or colons
+    for entry in re.split(r"[\s:]+", environ.get("LD_PRELOAD", "")):
+        if entry and _ALLOCATOR.search(os.path.basename(entry)):
+            return f"another allocator is preloaded (LD_PRELOAD: {os.path.basename(entry)})"
     return None
+
+
+def _glibc() -> bool:
+    """Whether this process runs on glibc (``confstr`` asks the running C library)."""
+    try:
+        return os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
+    except (AttributeError, ValueError, OSError):
+        return False
 
 
 def configure(environ=None) -> str:
@@ -68,10 +87,10 @@ def configure(environ=None) -> str:
     print it).
     """
     env = os.environ if environ is None else environ
-    why = _users_choice(env)
+    why = users_choice(env)
     if why is not None:
         return f"the C library's settings ({why})"
-    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+    if not _glibc():
         return "the C library's own (not glibc)"
     import ctypes
 
@@ -80,14 +99,15 @@ def configure(environ=None) -> str:
     except (OSError, AttributeError):
         return "the C library's own (mallopt not found)"
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
-    # the mmap threshold first: setting either fixes both (no more dynamic raising)
-    ok = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD) == 1
-    ok = (mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1) and ok
-    if not ok:
-        return "glibc's defaults (mallopt refused the thresholds)"
+    # Either call fixes both thresholds (glibc stops raising them itself): the mmap one
+    # first, and the trim one only where it was taken.
+    if mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD) != 1:
+        return "glibc's defaults (mallopt refused the mmap threshold)"
+    trim = mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD) == 1
     return (f"glibc, mmap threshold {MMAP_THRESHOLD >> 20} MiB, trim threshold "
-            f"{TRIM_THRESHOLD >> 20} MiB (set by the package; SMALLOBS_MALLOC=system "
-            "before the import keeps glibc's)")
+            + (f"{TRIM_THRESHOLD >> 20} MiB" if trim else "glibc's (refused)")
+            + " (set by the package; SMALLOBS_MALLOC=system before the import keeps "
+            "glibc's)")
 
 
 #: What :func:`configure` did at import.

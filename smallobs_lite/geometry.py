@@ -400,10 +400,11 @@ def pixel_index(uv) -> np.ndarray:
 
 
 # atan2_f32: fdlibm's single-precision arctangent (Sun Microsystems, 1993; the atan2f of
-# glibc up to 2.40, FreeBSD and newlib). Per interval k = 0..4 of t = |y / x| (split at
-# the breaks): the reduction t' = (p t - q) / (p + q t), i.e. t, (2t - 1)/(2 + t),
-# (t - 1)/(1 + t), (t - 1.5)/(1 + 1.5 t), -1/t, each the same float32 operations as
-# fdlibm's; then atan(centre) as hi + lo. One row per k, so one gather fetches all four.
+# glibc up to 2.40 and of newlib; FreeBSD's and musl's use a shorter polynomial). Per
+# interval k = 0..4 of t = |y / x| (split at the breaks): the reduction
+# t' = (p t - q) / (p + q t), i.e. t, (2t - 1)/(2 + t), (t - 1)/(1 + t),
+# (t - 1.5)/(1 + 1.5 t), -1/t, each the same float32 operations as fdlibm's; then
+# atan(centre) as hi + lo. One row per k, so one gather fetches all four.
 _ATAN_BREAKS = tuple(np.float32(b) for b in (0.4375, 0.6875, 1.1875, 2.4375))
 _ATAN_TABLE = np.array([[1, 0, 0.0, 0.0],
                         [2, 1, 4.6364760399e-01, 5.0121582440e-09],
@@ -464,16 +465,19 @@ def _atan_f32_nonneg(t: np.ndarray) -> np.ndarray:
 
 
 def atan2_f32(y, x) -> np.ndarray:
-    """float32 ``atan2(y, x)`` [rad] in (-pi, pi], the same bits on every CPU and system.
+    """float32 ``atan2(y, x)`` [rad] in [-pi, pi], the same bits on every CPU and system.
 
     numpy's ``arctan2`` calls the C library on most CPUs but Intel's SVML on AVX-512 ones,
     and C libraries differ (glibc 2.41 made its ``atan2f`` correctly rounded): the same
     float32 inputs give azimuths a last bit apart, and the LiDAR stage's ring order and
     breakpoint decisions can follow them. This is fdlibm's ``atan2f`` (the C library's of
-    glibc up to 2.40, FreeBSD and newlib; within 1.5 ulp of the exact value) written in numpy
+    glibc up to 2.40 and newlib; within 1.5 ulp of the exact value) written in numpy
     float32 additions, multiplications and divisions, which IEEE 754 rounds alike
-    everywhere. Checked bit for bit against glibc 2.36's ``atan2f`` on random, edge and
-    special values (``tests/test_geometry.py``), so on such a system it changes nothing.
+    everywhere (in its default mode: a thread that flushes subnormals to zero gets other
+    results for subnormal ones). Checked bit for bit against x86-64 glibc 2.36's
+    ``atan2f`` on random, edge and special values (``tests/test_geometry.py``), so there
+    it changes nothing. ``pi`` is float32's, a little above pi: ``atan2_f32(-0.0, -1)``
+    is ``-pi``.
 
     Parameters
     ----------
@@ -487,8 +491,9 @@ def atan2_f32(y, x) -> np.ndarray:
     Explained in ``notebooks/00_setup_check.ipynb`` ("Same results on another CPU"); the
     azimuths it gives order each ring in ``notebooks/02_breakpoint_geometry.ipynb``.
     """
-    y = np.asarray(y, dtype=np.float32)
-    x = np.asarray(x, dtype=np.float32)
+    with np.errstate(over="ignore"):  # float64 beyond float32's range: +-inf, as a cast
+        y = np.asarray(y, dtype=np.float32)
+        x = np.asarray(x, dtype=np.float32)
     if y.shape != x.shape:
         y, x = np.broadcast_arrays(y, x)
     shape = y.shape

@@ -275,25 +275,6 @@ ATAN2F_GLIBC_2_36 = [
 ]
 
 
-def _atan2_inputs(n=200_000):
-    """Deterministic float32 pairs: normals, LiDAR-like coordinates, random bit patterns
-    (subnormals, infinities and NaNs among them) and ratios a few ulps either side of
-    each interval break of the reduction."""
-    rng = np.random.default_rng(7)
-    ys, xs = [rng.normal(size=n), rng.uniform(-80, 80, n)], [rng.normal(size=n),
-                                                               rng.uniform(-80, 80, n)]
-    ys.append(rng.integers(0, 2**32, n, dtype=np.uint64).astype(np.uint32).view(np.float32))
-    xs.append(rng.integers(0, 2**32, n, dtype=np.uint64).astype(np.uint32).view(np.float32))
-    breaks = np.array([0.4375, 0.6875, 1.1875, 2.4375, 2.0**25, 2.0**-29], np.float32)
-    t = (breaks.view(np.int32)[:, None] + np.arange(-40, 41, dtype=np.int32)).ravel()
-    for sx in (1.0, -1.0):
-        for sy in (1.0, -1.0):
-            ys.append(t.view(np.float32) * np.float32(sy))
-            xs.append(np.full(t.size, sx, np.float32))
-    return (np.concatenate([np.asarray(v, np.float32) for v in ys]),
-            np.concatenate([np.asarray(v, np.float32) for v in xs]))
-
-
 def test_atan2_f32_is_glibc_atan2f_bit_for_bit():
     y = np.array([p[0] for p in ATAN2F_GLIBC_2_36], np.float32)
     x = np.array([p[1] for p in ATAN2F_GLIBC_2_36], np.float32)
@@ -306,33 +287,67 @@ def test_atan2_f32_is_glibc_atan2f_bit_for_bit():
     assert atan2_f32(np.zeros(0), np.zeros(0)).shape == (0,)
 
 
-def test_atan2_f32_is_within_one_ulp_and_matches_this_libm_where_it_is_fdlibm():
-    """Everywhere: within 1.5 ulp of the float64 arctangent (fdlibm's float atanf
-    reaches 1.42 ulp on these pairs). Where the C library's atan2f
-    is fdlibm's (glibc before 2.41; this machine's), identical to it on 700,000 pairs,
-    through numpy's baseline kernels (a child process: numpy's AVX-512 ones call SVML)."""
+def _atan2_fixed_inputs():
+    """The same float32 pairs on every system, made by integer arithmetic (no generator
+    whose stream could change): hashed bit patterns (every exponent, subnormals,
+    infinities, NaNs), coordinates of -80..80 m on a 2^-24 grid, and ratios a few ulps
+    either side of each interval break, in every quadrant. 528,176 pairs."""
+    k = np.arange(1 << 18, dtype=np.uint64)
+    mask = np.uint64(0xFFFFFFFF)
+    ys = [((k * np.uint64(2654435761) + np.uint64(12345)) & mask).astype(np.uint32)
+          .view(np.float32)]
+    xs = [((k * np.uint64(2246822519) + np.uint64(777)) & mask).astype(np.uint32)
+          .view(np.float32)]
+    m = (k * np.uint64(40503)) % np.uint64(1 << 24)
+    n = (k * np.uint64(9973) + np.uint64(5)) % np.uint64(1 << 24)
+    ys.append((m.astype(np.float64) * 160 / 2**24 - 80).astype(np.float32))
+    xs.append((n.astype(np.float64) * 160 / 2**24 - 80).astype(np.float32))
+    breaks = np.array([0.4375, 0.6875, 1.1875, 2.4375, 2.0**25, 2.0**-29], np.float32)
+    t = (breaks.view(np.int32)[:, None] + np.arange(-40, 41, dtype=np.int32)).ravel()
+    for sx in (1.0, -1.0, 3.0, -0.01):
+        for sy in (1.0, -1.0):
+            ys.append(t.view(np.float32) * np.float32(sy * abs(sx)))
+            xs.append(np.full(t.size, sx, np.float32))
+    return np.concatenate(ys), np.concatenate(xs)
+
+
+#: sha256 of ``atan2_f32(*_atan2_fixed_inputs())``'s bits: x86-64 glibc 2.36's atan2f
+#: gave the same digest (test below), so this pins fdlibm's results on any system.
+ATAN2F_FIXED_DIGEST = "47259c2f357e61be067934788c255189cc00803d9d3548d0d52191bb3d3692c0"
+
+
+def test_atan2_f32_is_within_1_5_ulp_and_fdlibm_bit_for_bit_on_528176_pairs():
+    """Everywhere: the fixed pairs' results hash to glibc 2.36's (a wrong coefficient or
+    a float64 polynomial moves thousands of them), and are within 1.5 ulp of the float64
+    arctangent (fdlibm's float atanf reaches 1.42 ulp). On x86-64 glibc before 2.41
+    (fdlibm's atan2f, compiled without fused multiply-adds), also identical to the C
+    library pair by pair, through numpy's baseline kernels in a child process (numpy's
+    AVX-512 ones call SVML instead)."""
+    import hashlib
     import platform
     import subprocess
     import sys
+    import tempfile
+    from pathlib import Path
 
     from smallobs_lite.cpu import narrowed_dispatch_env
 
-    y, x = _atan2_inputs()
+    y, x = _atan2_fixed_inputs()
+    assert y.size == 528_176
     got = atan2_f32(y, x)
+    assert hashlib.sha256(got.view(np.uint32).tobytes()).hexdigest() == ATAN2F_FIXED_DIGEST
     fin = np.isfinite(y) & np.isfinite(x)
     exact = np.arctan2(y[fin].astype(np.float64), x[fin].astype(np.float64))
     ulp = np.spacing(np.abs(got[fin])).astype(np.float64)
     err = np.abs(got[fin] - exact) / np.maximum(ulp, np.float64(2.0**-149))
     assert err.max() <= 1.5, err.max()
     lib, ver = platform.libc_ver()
-    if lib != "glibc" or tuple(int(v) for v in ver.split(".")[:2]) >= (2, 41):
-        return  # another C library: the fixed table above is the check
+    if (platform.machine() != "x86_64" or lib != "glibc"
+            or tuple(int(v) for v in ver.split(".")[:2]) >= (2, 41)):
+        return  # another C library: the digest above is the check
     code = ("import sys, numpy as np; sys.path.insert(0, sys.argv[1]); "
-            "from tests.test_geometry import _atan2_inputs; y, x = _atan2_inputs(); "
+            "from tests.test_geometry import _atan2_fixed_inputs as f; y, x = f(); "
             "np.save(sys.argv[2], np.arctan2(y, x))")
-    import tempfile
-    from pathlib import Path
-
     root = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "libm.npy"
@@ -345,20 +360,32 @@ def test_atan2_f32_is_within_one_ulp_and_matches_this_libm_where_it_is_fdlibm():
 
 def test_the_lidar_stage_takes_its_azimuths_from_atan2_f32(monkeypatch):
     """An AVX-512 CPU's numpy arctan2 (SVML) moves a last bit here and there: stand-in, a
-    perturbed arctan2. The scan's azimuths must not follow it (they once did: one road
-    of the 40 sample frames differed on an AMD Zen 5)."""
+    perturbed arctan2. Neither the scan's azimuths (with every row valid, and with an
+    invalid one) nor the plain loop's flags may follow it (they once did: one road of
+    the 40 sample frames differed on an AMD Zen 5)."""
     from smallobs_lite.data.paths import sample_sequence
-    from smallobs_lite.lidar.breakpoints import ring_scan
+    from smallobs_lite.lidar.breakpoints import breakpoints_loop, ring_scan
 
     pts = sample_sequence("test", 0).read_points(0)
-    want = ring_scan(pts).azimuth.copy()
+    holed = pts.copy()
+    holed[7, :3] = np.nan  # another branch: the valid rows are picked first
+    want = [ring_scan(p).azimuth.copy() for p in (pts, holed)]
     real = np.arctan2
+    sub = pts[::40]  # the plain loop is slow: every 40th return, whose gaps it flags
+    want_loop = breakpoints_loop(sub)
+
+    calls = []
 
     def svml_like(y, x, *a, **k):
+        calls.append(np.shape(y))
         r = real(y, x, *a, **k)
         return np.nextafter(r, np.inf).astype(r.dtype)
 
     monkeypatch.setattr(np, "arctan2", svml_like)
     assert not np.array_equal(np.arctan2(pts[:, 1], pts[:, 0]),
                               real(pts[:, 1], pts[:, 0]))
-    np.testing.assert_array_equal(ring_scan(pts).azimuth, want)
+    calls.clear()
+    for p, w in zip((pts, holed), want, strict=True):
+        np.testing.assert_array_equal(ring_scan(p).azimuth, w)
+    np.testing.assert_array_equal(breakpoints_loop(sub), want_loop)
+    assert calls == []  # the loop's flags can survive a uniform shift: so, no call at all

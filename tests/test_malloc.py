@@ -19,7 +19,10 @@ GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 # do: glibc's defaults give the freed top of the heap back to the system (more than its
 # trim threshold) and fault every page in again on the next round.
 FAULTS = """
-import json, resource, sys
+import ctypes, json, resource, sys
+# 4 KiB pages, whatever the host's transparent huge pages: with them "always", glibc's
+# heap would fault in 2 MiB at a time (PR_SET_THP_DISABLE = 41).
+ctypes.CDLL(None).prctl(41, 1, 0, 0, 0)
 import numpy as np
 import smallobs_lite
 from smallobs_lite import _malloc
@@ -39,8 +42,8 @@ print(json.dumps({"faults": faults, "state": _malloc.STATE}))
 
 
 def _child(**env):
-    base = {k: v for k, v in os.environ.items()
-            if k not in _malloc.USER_VARIABLES + ("SMALLOBS_MALLOC", "GLIBC_TUNABLES")}
+    base = {k: v for k, v in os.environ.items() if k not in _malloc.USER_VARIABLES
+            + ("SMALLOBS_MALLOC", "GLIBC_TUNABLES", "LD_PRELOAD")}
     r = subprocess.run([sys.executable, "-c", FAULTS], env={**base, **env},
                        capture_output=True, text=True, timeout=120, check=True)
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -60,17 +63,24 @@ def test_the_package_keeps_freed_temporaries_mapped_and_the_user_can_opt_out():
 
 
 def test_a_users_allocator_choice_is_left_alone():
-    for env, why in [({"SMALLOBS_MALLOC": " System "}, "SMALLOBS_MALLOC=system"),
-                     ({"MALLOC_ARENA_MAX": "2"}, "MALLOC_ARENA_MAX is set"),
-                     ({"GLIBC_TUNABLES": "glibc.malloc.trim_threshold=1"},
-                      "GLIBC_TUNABLES sets glibc.malloc"),
-                     ({"LD_PRELOAD": "/usr/lib/x86_64-linux-gnu/libjemalloc.so.2"},
-                      "another allocator is preloaded (LD_PRELOAD)")]:
-        assert _malloc.configure(env) == f"the C library's settings ({why})"
-    # an unrelated tunable or preload is not a choice of allocator
-    got = _malloc.configure({"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX512F",
-                             "LD_PRELOAD": "libfoo.so"})
-    assert got.startswith("glibc, mmap") if GLIBC else got.startswith("the C library's own")
+    choice = _malloc.users_choice
+    assert choice({"SMALLOBS_MALLOC": " System "}) == "SMALLOBS_MALLOC=system"
+    for v in _malloc.USER_VARIABLES:
+        assert choice({v: "2"}) == f"{v} is set"
+    assert choice({"GLIBC_TUNABLES": "glibc.cpu.x86_rep_movsb_threshold=1:"
+                   "glibc.malloc.trim_threshold=1"}) == "GLIBC_TUNABLES sets glibc.malloc"
+    # LD_PRELOAD: any entry, separated by spaces or colons, not only the last
+    for pre in ("/usr/lib/x86_64-linux-gnu/libjemalloc.so.2 /usr/lib/libfoo.so",
+                "libfoo.so:/opt/lib/libjemalloc.so.2"):
+        assert choice({"LD_PRELOAD": pre}) == ("another allocator is preloaded "
+                                               "(LD_PRELOAD: libjemalloc.so.2)")
+    assert "libtcmalloc_minimal.so.4" in choice({"LD_PRELOAD": "libtcmalloc_minimal.so.4"})
+    assert "libhoard.so" in choice({"LD_PRELOAD": "/x/libhoard.so"})
+    # an unrelated tunable, preload, or SMALLOBS_MALLOC value is not a choice of allocator
+    assert choice({"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX512F", "LD_PRELOAD": "libfoo.so",
+                   "SMALLOBS_MALLOC": "package", "MALLOC_PERTURB_": "7"}) is None
+    assert _malloc.configure({"SMALLOBS_MALLOC": "system"}) == (
+        "the C library's settings (SMALLOBS_MALLOC=system)")
 
 
 def test_setup_and_bench_say_which_settings_are_in_force():

@@ -87,9 +87,17 @@ def _pair(what: str, seconds: float, cores: tuple[str, str]) -> tuple[float, flo
     tuned, system = (np.array(o["ts"]) for o in outs)
     if not outs[0]["state"].startswith("glibc, mmap"):
         raise SystemExit(f"the package's settings are not in force here: {outs[0]['state']}")
-    nearest = np.searchsorted(system[:, 0], tuned[:, 0]).clip(0, len(system) - 1)
-    ratio = tuned[:, 1] / system[nearest, 1]
-    return (float(np.median(tuned[:, 1])), float(np.median(system[:, 1])),
+    if not outs[1]["state"].startswith("the C library's settings (SMALLOBS_MALLOC"):
+        raise SystemExit(f"glibc's settings are not in force in the other: {outs[1]['state']}")
+    # each call of the package's against the other's call nearest in time, over the span
+    # both ran (their starts differ by an import)
+    both = (tuned[:, 0] >= system[0, 0]) & (tuned[:, 0] <= system[-1, 0])
+    t = tuned[both]
+    after = np.searchsorted(system[:, 0], t[:, 0]).clip(1, len(system) - 1)
+    nearer = np.where(t[:, 0] - system[after - 1, 0] < system[after, 0] - t[:, 0],
+                      after - 1, after)
+    ratio = t[:, 1] / system[nearer, 1]
+    return (float(np.median(t[:, 1])), float(np.median(system[:, 1])),
             float(np.median(ratio)), len(ratio))
 
 
